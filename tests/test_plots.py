@@ -187,6 +187,118 @@ def test_pole_map_and_achievement():
     assert out["eval"] is not None
 
 
+# Requested vs achieved poles. Synthetic designs: requested lam_x = -f +- f i; the achieved
+# polynomial has exactly these roots where the design is ok, and roots shifted by _SHIFT where it
+# is not (stored pole_error 1e-3 >= POLE_TOL), so the achieved markers' positions are known.
+_SHIFT = 0.3 + 0.2j
+
+
+def with_achieved(df: pd.DataFrame) -> pd.DataFrame:
+    """`results()` with the achieved polynomial columns a newer sweep stores (descending powers)."""
+    req = np.stack([df["lam_x_1_re"] + 1j * df["lam_x_1_im"], df["lam_x_2_re"] + 1j * df["lam_x_2_im"]], 1)
+    ok = df["ok"].to_numpy()
+    ach = np.where(ok[:, None], req, req + np.array([_SHIFT, np.conj(_SHIFT)]))
+    coeffs = np.stack([np.poly(r).real for r in ach])
+    out = df.assign(pole_error_x=np.where(ok, 1e-14, 1e-3))
+    for k in range(3):
+        out[f"coeffs_achieved_x_{k}"] = coeffs[:, k]
+    return out, ach
+
+
+def test_achieved_poles_are_the_roots_of_the_stored_polynomial():
+    # a known polynomial of degree 6 with a complex pair, distinct reals and a double root
+    roots = np.array([-3.5 + 9j, -3.5 - 9j, -3.0, -4.0, -5.0, -5.0])
+    df = pd.DataFrame({f"lam_x_{k + 1}_re": [r.real] for k, r in enumerate(roots)}
+                      | {f"lam_x_{k + 1}_im": [r.imag] for k, r in enumerate(roots)}
+                      | {f"coeffs_achieved_x_{k}": [c] for k, c in enumerate(np.poly(roots).real)})
+    got = plots.achieved_poles(df, "x")
+    assert got.shape == (1, 6)
+    # numpy.roots of the same coefficients, to rounding (the batched companion matrix is its method)
+    np.testing.assert_allclose(np.sort_complex(got[0]), np.sort_complex(np.roots(np.poly(roots))), atol=1e-12)
+    matched = plots.match_poles(plots.requested_poles(df, "x"), got)
+    # simple roots to ~1e-12; the double root -5 only to ~sqrt(eps) * 5 (conditioning of root finding)
+    np.testing.assert_allclose(matched[0, :4], roots[:4], atol=1e-10)
+    np.testing.assert_allclose(matched[0, 4:], roots[4:], atol=1e-6)
+    bad = df.assign(coeffs_achieved_x_0=np.nan)
+    assert np.isnan(plots.achieved_poles(bad, "x")).all()
+
+
+def test_match_poles_greedy_nearest():
+    req = np.array([[-1 + 0j, -2 + 1j, -2 - 1j]])
+    ach = np.array([[-2.1 - 1j, -0.9 + 0j, -2.1 + 1j]])
+    np.testing.assert_allclose(plots.match_poles(req, ach), [[-0.9, -2.1 + 1j, -2.1 - 1j]])
+    nan = plots.match_poles(req, np.array([[np.nan, -1.0, np.nan]], complex))
+    assert nan[0, 0] == -1.0 and np.isnan(nan[0, 1:]).all()
+
+
+def test_pole_map_requested_vs_achieved():
+    df, ach = with_achieved(results())
+    fig, ax = plt.subplots()
+    out = plots.pole_map(df, "x", "alpha", ax=ax)
+    assert out["achieved"] and ax.get_xlabel() == "Re lam_x [1/s]" and ax.get_ylabel() == "Im lam_x [1/s]"
+    assert "requested (o) vs achieved (.)" in ax.get_title()
+    ok = df["ok"].to_numpy()
+    # open markers at every requested pole
+    req = np.stack([df["lam_x_1_re"], df["lam_x_1_im"], df["lam_x_2_re"], df["lam_x_2_im"]], 1)
+    got = out["requested"].get_offsets()
+    assert len(got) == 2 * len(df) and (out["requested"].get_facecolors().size == 0
+                                         or out["requested"].get_facecolors()[:, 3].max() == 0)
+    np.testing.assert_allclose(np.sort(got[:, 0]), np.sort(req[:, [0, 2]].ravel()))
+    # coloured dots at the achieved poles of the ok designs, grey crosses at the others
+    def pts(a):
+        return np.sort_complex(a[:, 0] + 1j * a[:, 1])
+    np.testing.assert_allclose(pts(out["scatter"].get_offsets()), np.sort_complex(ach[ok].ravel()), atol=1e-9)
+    np.testing.assert_allclose(pts(out["failed"].get_offsets()), np.sort_complex(ach[~ok].ravel()), atol=1e-9)
+    # one line per pole of each design with pole_error >= POLE_TOL, from requested to achieved
+    seg = np.asarray(out["displacement"].get_segments())
+    assert seg.shape == (2 * int((~ok).sum()), 2, 2)
+    np.testing.assert_allclose(np.abs((seg[:, 1, 0] - seg[:, 0, 0]) + 1j * (seg[:, 1, 1] - seg[:, 0, 1])),
+                               abs(_SHIFT), atol=1e-9)
+    assert out["colorbar"] is not None and out["outside"] == 0
+
+
+def test_pole_map_falls_back_to_requested_without_achieved_columns():
+    fig, ax = plt.subplots()
+    out = plots.pole_map(results(), "x", "alpha", ax=ax)
+    assert not out["achieved"] and out["requested"] is None and out["displacement"] is None
+    assert ax.get_title() == "requested poles of axis x"
+    with pytest.raises(plots.MissingColumns, match="coeffs_achieved_x_0"):
+        plots.pole_map(results(), "x", achieved=True)
+
+
+def test_pole_displacement_against_a_swept_parameter():
+    df, _ = with_achieved(results())
+    fig, ax = plt.subplots()
+    out = plots.pole_displacement(df, "x", "factor", ax=ax)
+    assert ax.get_xlabel() == "factor" and ax.get_ylabel() == "|lam achieved - lam requested| (x) [1/s]"
+    assert ax.get_yscale() == "log" and len(out["points"]) == 2
+    ok = df["ok"].to_numpy()
+    np.testing.assert_allclose(out["displacement"][~ok], abs(_SHIFT), atol=1e-9)
+    assert out["displacement"][ok].max() < 1e-9
+    assert len(out["failed"].get_offsets()) == int((~ok).sum()) and out["median"] is not None
+    np.testing.assert_allclose(out["points"][0].get_offsets()[:, 0], df["factor"])
+
+
+@pytest.mark.parametrize(
+    ("draw", "missing"),
+    [
+        (lambda df: plots.pole_displacement(df.drop(columns="coeffs_achieved_x_2"), "x", "factor"),
+         "coeffs_achieved_x_2"),
+        (lambda df: plots.pole_displacement(df, "x", "nope"), "nope"),
+        (lambda df: plots.pole_map(df.drop(columns="coeffs_achieved_x_1"), "x"), "coeffs_achieved_x_1"),
+        (lambda df: plots.pole_map(df.drop(columns="pole_error_x"), "x"), "pole_error_x"),
+    ],
+)
+def test_achieved_pole_figures_fail_clearly(draw, missing):
+    with pytest.raises(plots.MissingColumns, match=f"expected the columns .*{missing}"):
+        draw(with_achieved(results())[0])
+    with pytest.raises(plots.MissingColumns, match="coeffs_achieved_x_0"):
+        plots.pole_displacement(results(), "x", "factor")
+    extra = with_achieved(results())[0].assign(coeffs_achieved_x_3=1.0)
+    with pytest.raises(plots.MissingColumns, match="expected 3 coefficients"):
+        plots.achieved_poles(extra, "x")
+
+
 def test_robustness_map_marks_the_worst_case():
     df = results()
     fig, ax = plt.subplots()

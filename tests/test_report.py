@@ -51,6 +51,62 @@ def test_report_end_to_end(sweep_dir, tmp_path):
     assert f"<td>{len(df) // 2}</td>" in page  # rows per case (2 cases)
 
 
+def _rewrite_chunks(src, dst, edit):
+    """A copy of the results folder `src` at `dst` with every chunk's frame passed through `edit`."""
+    import shutil
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    shutil.copytree(src, dst)
+    for f in sorted((dst / "chunks").glob("*.parquet")):
+        pq.write_table(pa.Table.from_pandas(edit(pq.read_table(f).to_pandas()), preserve_index=False), f)
+    return dst
+
+
+def _drop_achieved(df):
+    return df.drop(columns=[c for c in df.columns if c.startswith("coeffs_achieved_")])
+
+
+def _add_achieved(df):
+    """The achieved polynomial as newer sweeps store it; here the requested poles shifted by 0.1 on
+    the exact-model rows, so the displacement panel has a known non-zero value."""
+    out = _drop_achieved(df)
+    req = np.stack([out[f"lam_x_{k}_re"] + 1j * out[f"lam_x_{k}_im"] for k in (1, 2, 3)], 1)
+    ach = req + 0.1 * (out["model"].astype(str) == "exact").to_numpy()[:, None]
+    coeffs = np.stack([np.poly(r).real for r in ach])
+    for k in range(4):
+        out[f"coeffs_achieved_x_{k}"] = coeffs[:, k]
+    return out
+
+
+def test_report_pole_figures_requested_vs_achieved(sweep_dir, tmp_path):
+    src = _rewrite_chunks(sweep_dir, tmp_path / "with_achieved", _add_achieved)
+    page = report.write_report(src, tmp_path / "rep", report.Selection(x="p")).read_text()
+    pngs = re.findall(r"<img src='([^']+)'", page)
+    assert {"poles_x.png", "poles_displacement_x.png", "poles_achieved_x.png"} <= set(pngs)
+    assert "not drawn" not in page and "numpy.roots" in page and "not recomputed" in page
+    assert "store no achieved polynomial" not in page
+    for name in ("poles_x.png", "poles_displacement_x.png"):
+        assert 1_000 < (tmp_path / "rep" / name).stat().st_size < 300_000
+    # the displacement the figure shows is the stored shift (0.1 on the exact rows, 0 elsewhere)
+    from uavland_jax import plots
+
+    df = load(src)
+    disp = plots.pole_displacements(df, "x")
+    exact = (df["model"].astype(str) == "exact").to_numpy()
+    np.testing.assert_allclose(disp[exact], 0.1, atol=1e-9)
+    assert disp[~exact].max() < 1e-9
+
+
+def test_report_pole_figures_fall_back_without_achieved(sweep_dir, tmp_path):
+    src = _rewrite_chunks(sweep_dir, tmp_path / "older", _drop_achieved)
+    page = report.write_report(src, tmp_path / "rep", report.Selection(x="p")).read_text()
+    pngs = re.findall(r"<img src='([^']+)'", page)
+    assert "poles_achieved_x.png" in pngs and "poles_displacement_x.png" not in pngs
+    assert "store no achieved polynomial (coeffs_achieved_x_k" in page and "not drawn:" not in page
+
+
 def test_report_explicit_choices(sweep_dir, tmp_path):
     out = tmp_path / "rep"
     res = runner.invoke(app, ["report", str(sweep_dir), "--out", str(out), "--x", "l", "--y", "factor",

@@ -2,9 +2,10 @@
 
 Every figure function takes the results DataFrame of `uavland_jax.sweep.load` (or any frame with
 the same columns), draws into `ax=` (created if None) and returns its matplotlib handles. Nothing
-is recomputed except closed-form formulas of stored inputs: m g l, k / (m g l), and w0, zeta of
-(13)-(14) where a model's rows are not in the results (`mode_values`). A figure whose inputs are
-missing raises `MissingColumns`, naming them.
+is recomputed except closed-form formulas of stored inputs: m g l, k / (m g l), w0, zeta of
+(13)-(14) where a model's rows are not in the results (`mode_values`), and the roots of the stored
+achieved characteristic polynomials for the pole maps (`achieved_poles`). A figure whose inputs
+are missing raises `MissingColumns`, naming them.
 
 Two swept parameters x, y make a plane. Rows are put on it by `grid`: the distinct values of a
 grid parameter are the cells; a random (continuous) parameter is binned. Several rows in one cell
@@ -602,42 +603,251 @@ def _pole_columns(df: pd.DataFrame, axis: str) -> list[tuple[str, str]]:
     return out
 
 
+def coeff_columns(df: pd.DataFrame, axis: str, prefix: str = "") -> list[str]:
+    """The stored achieved characteristic polynomial of an axis, `{prefix}coeffs_achieved_{axis}_{k}`,
+    k = 0..n in descending powers (k = 0 the leading coefficient), as far as present in `df`."""
+    k, out = 0, []
+    while f"{prefix}coeffs_achieved_{axis}_{k}" in df:
+        out.append(f"{prefix}coeffs_achieved_{axis}_{k}")
+        k += 1
+    return out
+
+
+def has_achieved(df: pd.DataFrame, axis: str, prefix: str = "") -> bool:
+    """Whether the results store the achieved polynomial of `axis` (newer sweeps; older ones do not)."""
+    return f"{prefix}coeffs_achieved_{axis}_0" in df
+
+
+def requested_poles(df: pd.DataFrame, axis: str) -> np.ndarray:
+    """(rows, n) complex requested poles lam_<axis>_k [1/s] from their stored re/im columns."""
+    cols = _pole_columns(df, axis)
+    if not cols:
+        require(df, [f"lam_{axis}_1_re", f"lam_{axis}_1_im"], f"requested poles of axis {axis!r}")
+    return np.stack([df[r].to_numpy(dtype=float) + 1j * df[i].to_numpy(dtype=float) for r, i in cols], axis=1)
+
+
+def achieved_poles(df: pd.DataFrame, axis: str, prefix: str = "") -> np.ndarray:
+    """(rows, n) complex achieved closed-loop poles [1/s]: the roots of the stored polynomial.
+
+    Display of stored results, not a recomputation of the design: the sweep stored the
+    characteristic polynomial of A - B K (`{prefix}coeffs_achieved_{axis}_{k}`, k = 0..n, descending
+    powers); this takes its roots as `numpy.roots` does (eigenvalues of the companion matrix),
+    batched over the rows, on the CPU. Rows with a non-finite or zero leading coefficient give NaN.
+    Root finding limits the accuracy of a repeated root of multiplicity m to about eps^(1/m) |lam|
+    (1e-8 relative for a double pole): that is conditioning, not a placement error, which the stored
+    `pole_error_<axis>` measures on the polynomial itself.
+
+    Raises:
+      MissingColumns: no coefficient column, a gap in k, or a count that is not the number of
+        requested poles + 1.
+    """
+    cols = coeff_columns(df, axis, prefix)
+    n_req = len(_pole_columns(df, axis))
+    n = n_req if n_req else max(len(cols) - 1, 1)
+    need = [f"{prefix}coeffs_achieved_{axis}_{k}" for k in range(n + 1)]
+    require(df, need, f"achieved poles of axis {axis!r}")
+    extra = f"{prefix}coeffs_achieved_{axis}_{n + 1}"
+    if extra in df:
+        raise MissingColumns(
+            f"achieved poles of axis {axis!r}: expected {n + 1} coefficients coeffs_achieved_{axis}_0..{n} "
+            f"for the {n} requested poles lam_{axis}_1..{n}, found {len(cols)}"
+        )
+    c = np.stack([df[k].to_numpy(dtype=float) for k in need], axis=1)
+    lead = c[:, 0]
+    good = np.isfinite(c).all(axis=1) & (lead != 0)
+    out = np.full((len(c), n), np.nan + 1j * np.nan)
+    if good.any():
+        companion = np.zeros((int(good.sum()), n, n))
+        companion[:, 0, :] = -c[good, 1:] / lead[good, None]
+        companion[:, np.arange(1, n), np.arange(n - 1)] = 1.0
+        out[good] = np.linalg.eigvals(companion)
+    return out
+
+
+def match_poles(requested: np.ndarray, achieved: np.ndarray) -> np.ndarray:
+    """`achieved` (rows, n) reordered so that column k is the achieved pole nearest to requested
+    pole k, by greedy nearest matching per row (closest pair first, then the closest of the rest).
+
+    NaN achieved poles stay NaN (matched last). Returns (rows, n) complex.
+    """
+    requested, achieved = np.asarray(requested, complex), np.asarray(achieved, complex)
+    rows, n = requested.shape
+    dist = np.abs(requested[:, :, None] - achieved[:, None, :])            # (rows, k requested, j achieved)
+    dist = np.where(np.isfinite(dist), dist, np.inf)
+    out = np.full((rows, n), np.nan + 1j * np.nan)
+    free_k = np.ones((rows, n), bool)
+    free_j = np.ones((rows, n), bool)
+    r = np.arange(rows)
+    for _ in range(n):
+        d = np.where(free_k[:, :, None] & free_j[:, None, :], dist, np.inf)
+        # an all-inf row (NaN achieved) still pairs some free k with some free j, kept as NaN below
+        d = np.where(np.isinf(d) & free_k[:, :, None] & free_j[:, None, :], np.finfo(float).max, d)
+        flat = np.argmin(d.reshape(rows, n * n), axis=1)
+        k, j = np.divmod(flat, n)
+        out[r, k] = achieved[r, j]
+        free_k[r, k] = False
+        free_j[r, j] = False
+    return out
+
+
+def pole_displacements(df: pd.DataFrame, axis: str, prefix: str = "") -> np.ndarray:
+    """(rows, n) |achieved - requested| [1/s] per requested pole lam_<axis>_k (`match_poles`)."""
+    req = requested_poles(df, axis)
+    return np.abs(match_poles(req, achieved_poles(df, axis, prefix)) - req)
+
+
 def pole_map(df: pd.DataFrame, axis: str = "x", color: str = "alpha", ax: Any = None,
-             title: str | None = None, max_points: int = 20000) -> dict[str, Any]:
-    """Requested poles lam_<axis>_k in the complex plane, coloured by a metric of their design;
-    poles of failed designs (not `ok`) are grey crosses.
+             title: str | None = None, max_points: int = 20000, achieved: bool | None = None,
+             prefix: str = "") -> dict[str, Any]:
+    """Requested and achieved poles of an axis in the complex plane, coloured by a metric.
+
+    With the stored achieved polynomial (`coeffs_achieved_<axis>_k`, see `achieved_poles`: its
+    roots are taken here for display, the design is not recomputed): requested poles lam_<axis>_k
+    are open black circles, achieved poles dots coloured by `color` (grey crosses where the design
+    is not `ok`), and a red line joins each requested pole to its matched achieved pole
+    (`match_poles`) for designs whose `pole_error_<axis>` is at or above `placement.POLE_TOL`. The
+    view is fitted to the requested and the ok achieved poles; achieved poles outside it are
+    counted in the legend. Without those columns (older results), the requested poles only,
+    coloured by `color` (grey crosses: design not ok).
+
+    Args:
+      achieved: None draws the achieved poles where stored; False never; True requires them.
+      prefix: column prefix of the per-axis diagnostics (`controllers.design_columns(prefix=)`).
 
     Returns:
-      {"scatter": PathCollection | None, "failed": PathCollection | None, "colorbar": Colorbar | None}.
+      {"scatter": PathCollection | None (the coloured points), "failed": PathCollection | None,
+       "requested": PathCollection | None (open markers, achieved mode), "displacement":
+       LineCollection | None, "colorbar": Colorbar | None, "achieved": bool (which mode was drawn),
+       "outside": int (achieved poles outside the view)}.
     """
     ax = _axes(ax)
     d = derive(df)
-    cols = _pole_columns(d, axis)
-    if not cols:
+    if not _pole_columns(d, axis):
         require(d, [f"lam_{axis}_1_re", f"lam_{axis}_1_im"], f"pole map of axis {axis!r}")
-    require(d, [color, "ok"], f"pole map of axis {axis!r}")
+    use = has_achieved(d, axis, prefix) if achieved is None else bool(achieved)
+    n_req = len(_pole_columns(d, axis))
+    need = [color, "ok"] + ([f"{prefix}coeffs_achieved_{axis}_{k}" for k in range(n_req + 1)]
+                            + [f"{prefix}pole_error_{axis}"] if use else [])
+    require(d, need, f"pole map of axis {axis!r}" + (" (requested vs achieved)" if use else ""))
     if len(d) > max_points:
         d = d.sample(max_points, random_state=0)
-    ok = d["ok"].astype(bool).to_numpy()
-    re = np.concatenate([d[r].to_numpy(dtype=float) for r, _ in cols])
-    im = np.concatenate([d[i].to_numpy(dtype=float) for _, i in cols])
-    c = np.tile(pd.to_numeric(d[color].astype(float), errors="coerce").to_numpy(), len(cols))
-    good = np.tile(ok, len(cols)) & np.isfinite(c)
-    out: dict[str, Any] = {"scatter": None, "failed": None, "colorbar": None}
-    if (~good).any():
-        out["failed"] = ax.scatter(re[~good], im[~good], marker="x", s=10, c="0.6", lw=0.6,
-                                   label="design not ok")
-    if good.any():
-        cmap = "viridis" if better_is_larger(color) else "viridis_r"
-        out["scatter"] = ax.scatter(re[good], im[good], c=c[good], s=9, cmap=cmap, edgecolors="none")
+    req = requested_poles(d, axis)
+    n = req.shape[1]
+    ok = np.repeat(d["ok"].astype(bool).to_numpy()[:, None], n, axis=1)
+    metric = pd.to_numeric(d[color].astype(float), errors="coerce").to_numpy()
+    c = np.repeat(metric[:, None], n, axis=1)
+    out: dict[str, Any] = {"scatter": None, "failed": None, "requested": None, "displacement": None,
+                           "colorbar": None, "achieved": use, "outside": 0}
+    cmap = "viridis" if better_is_larger(color) else "viridis_r"
+    if not use:
+        good = ok & np.isfinite(c)
+        if (~good).any():
+            out["failed"] = ax.scatter(req.real[~good], req.imag[~good], marker="x", s=10, c="0.6", lw=0.6,
+                                       label="design not ok")
+        if good.any():
+            out["scatter"] = ax.scatter(req.real[good], req.imag[good], c=c[good], s=9, cmap=cmap,
+                                        edgecolors="none")
+    else:
+        from matplotlib.collections import LineCollection
+
+        from uavland_jax.placement.diagnostics import POLE_TOL
+
+        ach = match_poles(req, achieved_poles(d, axis, prefix))
+        finite = np.isfinite(ach)
+        good = ok & np.isfinite(c) & finite
+        out["requested"] = ax.scatter(req.real.ravel(), req.imag.ravel(), s=28, facecolors="none",
+                                      edgecolors="k", linewidths=0.7, label="requested", zorder=2)
+        missed = (pd.to_numeric(d[f"{prefix}pole_error_{axis}"], errors="coerce").to_numpy() >= POLE_TOL)
+        missed = np.repeat(missed[:, None], n, axis=1) & finite
+        if missed.any():
+            seg = np.stack([np.stack([req.real[missed], req.imag[missed]], -1),
+                            np.stack([ach.real[missed], ach.imag[missed]], -1)], axis=1)
+            out["displacement"] = ax.add_collection(LineCollection(
+                seg, colors="tab:red", linewidths=0.8, zorder=1,
+                label=f"displacement, pole_error >= {POLE_TOL:g} ({int(missed.any(axis=1).sum())} designs)"))
+        bad = finite & ~good
+        if bad.any():
+            out["failed"] = ax.scatter(ach.real[bad], ach.imag[bad], marker="x", s=12, c="0.5", lw=0.7,
+                                       label="achieved, design not ok", zorder=3)
+        if good.any():
+            out["scatter"] = ax.scatter(ach.real[good], ach.imag[good], c=c[good], s=10, cmap=cmap,
+                                        edgecolors="none", label="achieved", zorder=4)
+        # far-off achieved poles of failed designs would squash the view onto one point
+        pts = np.concatenate([req.ravel(), ach[good]])
+        pts = pts[np.isfinite(pts)]
+        if pts.size:
+            span = max(float(np.ptp(pts.real)), float(np.ptp(pts.imag)), 1e-3 * max(1.0, float(np.abs(pts).max())))
+            lo_re, hi_re = pts.real.min() - 0.1 * span, max(pts.real.max() + 0.1 * span, 0.05 * span)
+            lo_im, hi_im = pts.imag.min() - 0.1 * span, pts.imag.max() + 0.1 * span
+            ax.set_xlim(lo_re, hi_re)
+            ax.set_ylim(lo_im, hi_im)
+            a = ach[finite]
+            out["outside"] = int(((a.real < lo_re) | (a.real > hi_re) | (a.imag < lo_im) | (a.imag > hi_im)).sum())
+            if out["outside"]:
+                ax.scatter([], [], marker="", label=f"{out['outside']} achieved poles outside the view")
+    if out["scatter"] is not None:
         out["colorbar"] = ax.figure.colorbar(out["scatter"], ax=ax, label=label(color))
     ax.axvline(0.0, color="k", lw=0.6)
     ax.set_xlabel(f"Re lam_{axis} [1/s]")
     ax.set_ylabel(f"Im lam_{axis} [1/s]")
     ax.grid(True, lw=0.3)
-    if out["failed"] is not None:
+    if use or out["failed"] is not None:
         ax.legend(fontsize=7, loc="best")
-    ax.set_title(title or f"requested poles of axis {axis}", fontsize=9)
+    default = f"poles of axis {axis}: requested (o) vs achieved (.)" if use else f"requested poles of axis {axis}"
+    ax.set_title(title or default, fontsize=9)
+    return out
+
+
+def pole_displacement(df: pd.DataFrame, axis: str, x: str, ax: Any = None, title: str | None = None,
+                      max_points: int = 20000, floor: float = 1e-16, prefix: str = "") -> dict[str, Any]:
+    """|achieved - requested| [1/s] per requested pole lam_<axis>_k against a swept parameter `x`.
+
+    Achieved poles are the roots of the stored achieved polynomial (`achieved_poles`; display of
+    stored results, not a recomputation), matched to the requested ones by `match_poles`. One colour
+    per pole k; red crosses mark the largest displacement of designs that are not `ok`; the black
+    line is the median over the rows of each x cell of the per-design largest displacement.
+    Displacements below `floor` (exact placements) are drawn at `floor` on the log axis.
+
+    Returns:
+      {"points": [PathCollection] (one per k), "failed": PathCollection | None, "median": Line2D | None,
+       "displacement": (rows, n) ndarray (of the rows drawn)}.
+    """
+    ax = _axes(ax)
+    d = derive(df)
+    if not _pole_columns(d, axis):
+        require(d, [f"lam_{axis}_1_re", f"lam_{axis}_1_im"], f"pole displacement of axis {axis!r}")
+    n = len(_pole_columns(d, axis))
+    require(d, [x, "ok"] + [f"{prefix}coeffs_achieved_{axis}_{k}" for k in range(n + 1)],
+            f"pole displacement of axis {axis!r}")
+    if len(d) > max_points:
+        d = d.sample(max_points, random_state=0)
+    disp = pole_displacements(d, axis, prefix)
+    xv = d[x].to_numpy(dtype=float)
+    shown = np.maximum(disp, floor)
+    out: dict[str, Any] = {"points": [], "failed": None, "median": None, "displacement": disp}
+    for k in range(n):
+        out["points"].append(ax.scatter(xv, shown[:, k], s=7, color=f"C{k % 10}", edgecolors="none",
+                                        alpha=0.7, label=f"lam_{axis}_{k + 1}"))
+    ok = d["ok"].astype(bool).to_numpy()
+    worst = np.where(np.isfinite(disp), shown, np.nan)
+    worst = np.nanmax(np.where(np.isnan(worst).all(axis=1, keepdims=True), floor, worst), axis=1)
+    if (~ok).any():
+        out["failed"] = ax.scatter(xv[~ok], worst[~ok], marker="x", s=14, c="tab:red", lw=0.7,
+                                   label="largest, design not ok")
+    ci, xs, log = _cells(xv, 30)
+    med = pd.Series(worst).groupby(ci).median()
+    med = med[med.index >= 0]
+    if len(med) > 1:
+        (out["median"],) = ax.plot(xs[med.index.to_numpy()], med.to_numpy(), "k-", lw=1.0,
+                                   label="median of the largest per design")
+    ax.set_yscale("log")
+    if log:
+        _log_axis(ax, ax.xaxis)
+    ax.set_xlabel(label(x))
+    ax.set_ylabel(f"|lam achieved - lam requested| ({axis}) [1/s]")
+    ax.grid(True, lw=0.3)
+    ax.legend(fontsize=6, loc="best", ncol=2)
+    ax.set_title(title or f"pole displacement of axis {axis}", fontsize=9)
     return out
 
 
@@ -748,24 +958,31 @@ __all__ = [
     "Grid",
     "LARGER_IS_BETTER",
     "MissingColumns",
+    "achieved_poles",
     "apply_filters",
     "better_is_larger",
     "case_label",
+    "coeff_columns",
     "compare_controllers",
     "criterion_map",
     "derive",
     "grid",
+    "has_achieved",
     "label",
     "margin_lines",
+    "match_poles",
     "metric_map",
     "mode_map",
     "mode_maps",
     "mode_values",
     "path",
     "pole_achievement",
+    "pole_displacement",
+    "pole_displacements",
     "pole_map",
     "region_map",
     "require",
+    "requested_poles",
     "robustness_map",
     "timeseries",
     "worst_case",

@@ -411,20 +411,49 @@ def sweep_figures(frame: pd.DataFrame, sel: Selection, sw: Sequence[str]) -> lis
 
     pole_axes = [a for a in ("x", "y", "z", "psi") if f"alpha_{a}" in frame and swept_poles(a, ("_re", "_im"))]
     for axis in pole_axes[:2]:
-        complex_poles = swept_poles(axis, ("_im",))
-        if complex_poles:
-            pc = color or "alpha"
+        achieved = plots.has_achieved(frame, axis)
+        pc = color or "alpha"
+        if achieved:
+            figs.append(Figure(
+                f"poles_{axis}.png",
+                f"Poles of axis {axis} in the complex plane, per case: requested (open circles) and achieved "
+                f"(dots coloured by {plots.label(pc)} of their design; grey crosses: design not ok); red lines join "
+                f"a requested pole to its achieved one where the design's pole_error_{axis} is at or above the "
+                f"placement tolerance. Achieved poles are the roots (numpy.roots) of the stored achieved "
+                f"characteristic polynomial coeffs_achieved_{axis}_k of A - B K, taken for display: the design "
+                f"is not recomputed. Achieved poles outside the view are counted in the legend.",
+                lambda axis=axis, pc=pc: facet(frame, lambda r, ax, t: plots.pole_map(r, axis, pc, ax=ax, title=t)),
+            ))
+            if x:
+                figs.append(Figure(
+                    f"poles_displacement_{axis}.png",
+                    f"Pole displacement of axis {axis} against {x}, per case: |achieved - requested| per requested "
+                    f"pole lam_{axis}_k (colours), each achieved pole matched to the nearest requested one "
+                    f"(greedy), achieved poles as roots of the stored polynomial (not recomputed); red crosses: "
+                    f"the largest displacement of designs that are not ok; black: median per {x} cell of the "
+                    f"largest displacement per design. Exact placements sit at the 1e-16 floor. A repeated "
+                    f"requested pole shows about eps^(1/m) |lam| (1e-7 for a double pole at -5) from root "
+                    f"finding alone; the stored pole_error_{axis} measures the polynomial itself.",
+                    lambda axis=axis: facet(frame, lambda r, ax, t: plots.pole_displacement(r, axis, x, ax=ax,
+                                                                                             title=t)),
+                ))
+        elif swept_poles(axis, ("_im",)):
             figs.append(Figure(
                 f"poles_{axis}.png",
                 f"Requested poles of axis {axis} in the complex plane, coloured by {plots.label(pc)} of their design "
-                f"(grey crosses: design not ok), per case.",
+                f"(grey crosses: design not ok), per case. Note: these results store no achieved polynomial "
+                f"(coeffs_achieved_{axis}_k, written by newer sweeps), so the achieved poles are not drawn and "
+                f"there is no displacement panel; the achieved decay rate is in the next figure.",
                 lambda axis=axis, pc=pc: facet(frame, lambda r, ax, t: plots.pole_map(r, axis, pc, ax=ax, title=t)),
             ))
         figs.append(Figure(
             f"poles_achieved_{axis}.png",
             f"Requested against achieved decay rate of axis {axis}: -max Re(lam requested) on x, the stored "
             f"alpha_{axis} of A - B K on the design model (blue, on the diagonal where placed) and, where "
-            f"evaluated, alpha_eval_{axis} on the eval model (red; below 0 = unstable there), per case.",
+            f"evaluated, alpha_eval_{axis} on the eval model (red; below 0 = unstable there), per case."
+            + ("" if achieved else f" Note: these results store no achieved polynomial (coeffs_achieved_{axis}_k, "
+               f"written by newer sweeps), so the achieved poles themselves are not drawn; this decay rate is "
+               f"what is stored of them."),
             lambda axis=axis: facet(frame, lambda r, ax, t: plots.pole_achievement(r, axis, ax=ax, title=t)),
         ))
     return figs
