@@ -232,7 +232,9 @@ def design_columns(d: Design, prefix: str = "") -> dict[str, np.ndarray]:
     """Flatten a design into named columns (1-D over the flattened batch) for tables.
 
     Columns: `K_{axis}_{row}{col}` (1-based), `{diag}_{axis}` for pole_error, ctrb, alpha, ok,
-    reason, and the overall `ok`, `reason`, `alpha`.
+    reason, `coeffs_achieved_{axis}_{k}` (k = 0 .. n: the achieved characteristic polynomial of
+    A - B K in descending powers, k = 0 the leading 1), and the overall `ok`, `reason`, `alpha`;
+    each prefixed by `prefix`.
     """
     cols: dict[str, np.ndarray] = {}
     shape = jnp.broadcast_shapes(*[pl.ok.shape for pl in d.placements.values()])
@@ -245,6 +247,10 @@ def design_columns(d: Design, prefix: str = "") -> dict[str, np.ndarray]:
                 cols[f"{prefix}K_{ax}_{i + 1}{j + 1}"] = K[:, i, j]
         for name in ("pole_error", "ctrb", "alpha", "ok", "reason"):
             cols[f"{prefix}{name}_{ax}"] = np.broadcast_to(np.asarray(getattr(pl, name)), shape).reshape(size)
+        coeffs = np.asarray(pl.coeffs_achieved)
+        coeffs = np.broadcast_to(coeffs, (*shape, coeffs.shape[-1])).reshape(size, coeffs.shape[-1])
+        for k in range(coeffs.shape[1]):
+            cols[f"{prefix}coeffs_achieved_{ax}_{k}"] = coeffs[:, k]
     cols[f"{prefix}ok"] = np.broadcast_to(np.asarray(d.ok), shape).reshape(size)
     cols[f"{prefix}reason"] = np.broadcast_to(np.asarray(d.reason), shape).reshape(size)
     cols[f"{prefix}alpha"] = np.broadcast_to(np.asarray(d.alpha), shape).reshape(size)
