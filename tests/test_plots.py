@@ -337,10 +337,26 @@ def test_timeseries_and_path_via_experiment():
         plots.timeseries(series(), "coupled")
 
 
+def test_mjx_level_time_series_and_joint_torques():
+    mjx = pd.concat([series().assign(controller=c) for c in ("model_free", "decoupling")], ignore_index=True)
+    for j in range(1, 8):
+        mjx[f"tau_{j}"] = j * np.cos(mjx["t"])
+    axes = plots.timeseries(mjx, "decoupling", level="mjx")
+    assert "full system in MJX" in axes[0].get_title()
+    assert "hinged dynamics" in plots.timeseries(mjx, "decoupling")[0].get_title()
+    axes = plots.torques(mjx, t_max=1.0)
+    assert len(axes) == 2 and axes[-1].get_xlabel() == "t [s]" and axes[0].get_ylabel() == "tau_j [N m]"
+    assert [ln.get_label() for ln in axes[1].lines] == [f"tau_{j}" for j in range(1, 8)]
+    t, y = axes[1].lines[2].get_data()
+    assert t.max() <= 1.0 and np.allclose(y, 3 * np.cos(t))
+    assert "decoupling" in axes[1].get_title()
+
+
 @pytest.mark.parametrize(
     ("draw", "missing"),
     [
         (lambda df: plots.region_map(df.drop(columns="ok"), "l", "factor"), "'ok'"),
+        (lambda df: plots.torques(series()), "tau_1"),
         (lambda df: plots.metric_map(df, "l", "factor", "mse_pos"), "'mse_pos'"),
         (lambda df: plots.mode_map(df.drop(columns=["m", "w0_y"], errors="ignore"), "l", "factor"), "'m'"),
         (lambda df: plots.pole_map(df, "y"), "lam_y_1_re"),

@@ -184,6 +184,27 @@ def test_paper_folder_time_series(tmp_path):
         assert f"src='{name}'" in page and (tmp_path / "rep" / name).exists()
 
 
+def test_paper_folder_mjx_level(tmp_path):
+    """A `uavland paper --level mjx` folder: the same figures as the hinge level plus the torques."""
+    from uavland_jax.experiment import PAPER_RESULTS
+
+    t = np.linspace(0, 1, 11)
+    cols = {"controller": "decoupling", "t": t, "segment": 0}
+    for q in ("r_cm", "r_ee", "euler", "w", "a_EE", "d_tau_att", "setpoint"):
+        for a in "xyz":
+            cols[f"{q}_{a}"] = np.cos(t)
+    cols |= {f"tau_{j}": np.sin(t) for j in range(1, 8)}
+    pd.DataFrame(cols).to_parquet(tmp_path / report.TIMESERIES)
+    pd.DataFrame([{"controller": "decoupling", "model": "paper", "gains": "K_x", "status_name": "completed",
+                   "t_complete": 1.0, "mse_pos": 0.01, "mse_att": 0.1, "max_path_dev": 0.01, "peak_tilt": 2.0,
+                   "peak_acc": 1.0, "t_end": 1.0, "level": "mjx", "tau_peak": 38.2,
+                   **PAPER_RESULTS["decoupling"]}]).to_parquet(tmp_path / report.COMPARISON)
+    page = report.write_report(tmp_path, tmp_path / "rep").read_text()
+    for name in ("timeseries_decoupling.png", "path.png", "torques.png"):
+        assert f"src='{name}'" in page and (tmp_path / "rep" / name).exists()
+    assert "on the full system in MJX" in page and "peak tau_j [N m]" in page and "38.2" in page
+
+
 def test_index_links_every_report(sweep_dir, tmp_path):
     report.write_report(sweep_dir, tmp_path / "tiny")
     page = report.write_index(tmp_path).read_text()

@@ -117,29 +117,20 @@ def paper(
     model: str = typer.Option("paper", "--model", help="design on the 'paper' or the 'exact' linear model"),
     out: str = typer.Option("reports/paper", "--out", help="output folder"),
     level: str = typer.Option("hinge", "--level", help="'hinge' (hinged UAV, pivot exact) or 'mjx' (arm + UAV)"),
+    t_max: float = typer.Option(None, "--t-max", help="simulated horizon [s] (default: the scenario's, "
+                                                      "segments x timeout); short for smoke tests"),
 ) -> None:
-    """Section IV: fly the three controllers; write the comparison table (md + parquet), and at the
-    hinge level the time series and Fig. 6/8-10 style figures."""
-    import os
-
+    """Section IV: fly the three controllers; write the comparison table (md + parquet), the time
+    series (parquet) and Fig. 6/8-10 style figures, at the MJX level also the joint torques."""
     from uavland_jax.experiment import format_table, write_paper_report
 
     if model not in ("paper", "exact"):
         raise typer.BadParameter(f"expected 'paper' or 'exact', found {model!r}", param_hint="--model")
     if level not in ("hinge", "mjx"):
         raise typer.BadParameter(f"expected 'hinge' or 'mjx', found {level!r}", param_hint="--level")
-    if level == "hinge":
-        typer.echo(format_table(write_paper_report(out, model=model)))
-    else:
-        from uavland_jax.arm.rollout import run_paper_mjx
-
-        table = run_paper_mjx(model=model)
-        os.makedirs(out, exist_ok=True)
-        table.to_parquet(os.path.join(out, "comparison_mjx.parquet"), index=False)
-        text = format_table(table)
-        with open(os.path.join(out, "comparison_mjx.md"), "w") as f:
-            f.write(text)
-        typer.echo(text)
+    if t_max is not None and not (t_max > 0 and t_max < float("inf")):
+        raise typer.BadParameter(f"expected a positive finite horizon in s, found {t_max!r}", param_hint="--t-max")
+    typer.echo(format_table(write_paper_report(out, model=model, level=level, t_max=t_max)))
     typer.echo(f"wrote {out}")
 
 

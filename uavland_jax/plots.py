@@ -931,11 +931,12 @@ _SERIES_COLUMNS = ("controller", "t") + tuple(f"{q}_{a}" for q in ("r_cm", "r_ee
                                                                    "setpoint") for a in "xyz")
 
 
-def timeseries(series: pd.DataFrame, controller: str, axes: Any = None, t_max: float | None = None) -> Any:
+def timeseries(series: pd.DataFrame, controller: str, axes: Any = None, t_max: float | None = None,
+               level: str = "hinge") -> Any:
     """Figs. 8-10 layout for one controller from a stored `timeseries.parquet` (`uavland paper`).
 
-    Delegates to `experiment.plot_timeseries` after checking the columns and the controller.
-    Returns the five axes.
+    Delegates to `experiment.plot_timeseries` after checking the columns and the controller;
+    `level` ("hinge" or "mjx") names the level flown in the title. Returns the five axes.
     """
     from uavland_jax.experiment import plot_timeseries
 
@@ -943,7 +944,19 @@ def timeseries(series: pd.DataFrame, controller: str, axes: Any = None, t_max: f
     have = sorted(map(str, series["controller"].unique()))
     if controller not in have:
         raise MissingColumns(f"time series: expected rows of controller {controller!r}, found {have}")
-    return plot_timeseries(series, controller, axes=axes, t_max=t_max)
+    return plot_timeseries(series, controller, axes=axes, t_max=t_max, level=level)
+
+
+TORQUE_COLUMNS = tuple(f"tau_{j}" for j in range(1, 8))
+
+
+def torques(series: pd.DataFrame, axes: Any = None, t_max: float | None = None) -> Any:
+    """The arm's joint torques over time per controller (`experiment.plot_torques`) from a stored
+    MJX-level time series (`uavland paper --level mjx`). Returns the axes (one per controller)."""
+    from uavland_jax.experiment import plot_torques
+
+    require(series, ("controller", "t", *TORQUE_COLUMNS), "joint torques (MJX level)")
+    return plot_torques(series, axes=axes, t_max=t_max)
 
 
 def path(series: pd.DataFrame, ax: Any = None) -> Any:
@@ -958,6 +971,7 @@ __all__ = [
     "Grid",
     "LARGER_IS_BETTER",
     "MissingColumns",
+    "TORQUE_COLUMNS",
     "achieved_poles",
     "apply_filters",
     "better_is_larger",
@@ -985,5 +999,6 @@ __all__ = [
     "requested_poles",
     "robustness_map",
     "timeseries",
+    "torques",
     "worst_case",
 ]

@@ -486,21 +486,37 @@ def _bars(frame: pd.DataFrame, metrics: Sequence[str]) -> Any:
 
 
 def series_figures(series: pd.DataFrame, comparison: pd.DataFrame | None) -> list[Figure]:
-    """Figs. 8-10 (one per controller) and Fig. 6 (paths) from a stored time series."""
+    """Figs. 8-10 (one per controller), Fig. 6 (paths) and, at the MJX level, the joint torques,
+    from a stored time series."""
     t_max = float(comparison["t_end"].max()) + 3.0 if comparison is not None and "t_end" in comparison else None
+    mjx = (comparison is not None and "level" in comparison and (comparison["level"].astype(str) == "mjx").any()) \
+        or set(plots.TORQUE_COLUMNS) <= set(series.columns)
+    level = "mjx" if mjx else "hinge"
+    where = ("on the full system in MJX (7-DoF arm under the torque law (21), hinge, UAV)" if mjx else
+             "on the nonlinear hinged dynamics")
     figs = []
     for c in map(str, series["controller"].unique()):
         def draw(c: str = c) -> Any:
-            axes = plots.timeseries(series, c, t_max=t_max)
+            axes = plots.timeseries(series, c, t_max=t_max, level=level)
             axes[0].figure.tight_layout()
             return axes[0].figure
         figs.append(Figure(f"timeseries_{c}.png",
-                           f"{c}: the Section IV run on the nonlinear hinged dynamics in the layout of the paper's "
+                           f"{c}: the Section IV run {where} in the layout of the paper's "
                            f"Figs. 8-10: position with set-points (dashed), Euler angles, body rates, commanded "
-                           f"end-effector acceleration and attitude torque offset.", draw))
+                           f"end-effector acceleration and attitude torque offset"
+                           + (" (the outer law's output u = -K xi on the recorded states; the arm realises it "
+                              "only approximately)." if mjx else "."), draw))
     s = series if t_max is None else series[series["t"] <= t_max]
     figs.append(Figure("path.png", "Fig. 6: the CM paths in the x-y plane.",
                        lambda: plots.path(s).figure))
+    if mjx:
+        def torques() -> Any:
+            axes = plots.torques(series, t_max=t_max)
+            axes[0].figure.tight_layout()
+            return axes[0].figure
+        figs.append(Figure("torques.png", "The arm's joint torques tau_1..tau_7 over time, one panel per "
+                           "controller (the MJX level's extra output; joint limits and torque limits are not "
+                           "modelled).", torques))
     return figs
 
 
