@@ -81,20 +81,33 @@ def bench_mjx(batch: int, dtype: str, ticks: int) -> tuple[dict, object]:
     import jax
     import jax.numpy as jnp
 
-    from uavland_jax.arm.rollout import rollout
+    from uavland_jax.arm.rollout import prepare, rollout
 
     plant, outer = _configs(batch)
     kw = dict(t_max=ticks * 1e-3, dtype=jnp.dtype(dtype))
+    # ahead of time, so that tracing, XLA compilation and the first run are timed apart
+    fn, args, dname, _ = prepare(plant, outer, **kw)
+    with jax.enable_x64(dname != "float32"):
+        t0 = time.perf_counter()
+        lowered = fn.lower(*args)
+        t_lower = time.perf_counter() - t0
+        print(f"  {dtype} batch {batch}: traced in {t_lower:.1f} s", flush=True)
+        t0 = time.perf_counter()
+        compiled = lowered.compile()
+        t_compile = time.perf_counter() - t0
+        print(f"  {dtype} batch {batch}: compiled in {t_compile:.1f} s", flush=True)
+        t0 = time.perf_counter()
+        jax.block_until_ready(compiled(*args))
+        t_first = time.perf_counter() - t0
+        print(f"  {dtype} batch {batch}: first run {t_first:.2f} s", flush=True)
     t0 = time.perf_counter()
-    jax.block_until_ready(rollout(plant, outer, **kw)[0])
-    t_first = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    metrics, _ = rollout(plant, outer, **kw)
+    metrics, _ = rollout(plant, outer, **kw)  # the public path, warm (same jitted function)
     jax.block_until_ready(metrics)
     wall = time.perf_counter() - t0
     steps = batch * ticks
     row = dict(engine="mjx", dtype=dtype, batch=batch, ticks=ticks, steps=steps, wall_s=wall,
-               compile_and_first_run_s=t_first, steps_per_s=steps / wall)
+               trace_s=t_lower, compile_s=t_compile, first_run_s=t_first,
+               compile_and_first_run_s=t_lower + t_compile + t_first, steps_per_s=steps / wall)
     return row, metrics
 
 

@@ -33,6 +33,7 @@ PRESETS = {
         "hinge": ["--batch", "1", "100", "10000", "--steps", "1000"],
         "sweep": ["--designs", "65536", "--chunk-size", "16384", "--repeat", "2"],
         "mjx": ["--batches", "1", "--ticks", "200", "--dtypes", "float64", "--c-ticks", "500"],
+        "profile": ["--size", "20000", "--repeats", "3"],
     },
     "gpu": {
         "design": ["--sizes", "1000", "100000", "1000000", "10000000", "--repeats", "5",
@@ -42,6 +43,7 @@ PRESETS = {
         "hinge": ["--batch", "1000", "10000", "100000", "1000000", "--steps", "2000"],
         "sweep": [],
         "mjx": ["--batches", "1024", "4096", "16384", "65536"],
+        "profile": ["--size", "1000000", "10000000", "--repeats", "5"],
     },
 }
 
@@ -55,7 +57,7 @@ TARGETS = {
 
 def _run(name: str, argv: list[str], out: Path) -> tuple[int, float]:
     script = HERE / f"bench_{name}.py"
-    if name in ("design",):
+    if name in ("design", "profile"):
         argv = [*argv, "--out", str(out / f"{name}.json")]
     elif name in ("peers", "hinge"):
         argv = [*argv, "--json", str(out / f"{name}.json")]
@@ -64,7 +66,8 @@ def _run(name: str, argv: list[str], out: Path) -> tuple[int, float]:
     t0 = time.perf_counter()
     with open(out / f"{name}.log", "w") as log:
         proc = subprocess.run([sys.executable, str(script), *argv], stdout=log, stderr=subprocess.STDOUT,
-                              env={**os.environ, "PYTHONPATH": str(HERE.parent)}, check=False)
+                              env={**os.environ, "PYTHONPATH": os.pathsep.join(
+                                 x for x in (str(HERE.parent), os.environ.get("PYTHONPATH", "")) if x)}, check=False)
     return proc.returncode, time.perf_counter() - t0
 
 
@@ -98,6 +101,14 @@ def _rows(name: str, out: Path) -> list[dict]:
                                          size=r.get("designs", r.get("plan", {}).get("designs")), ours=r[key],
                                          unit="designs/s", peer="", peer_rate=None, ratio=None,
                                          device=str(r.get("device", "")), precision="float64", check=""))
+    elif name == "profile":
+        path = out / "profile.json"
+        if path.exists():
+            for r in json.loads(path.read_text())["rows"]:
+                rows.append(dict(work=f"profile coupled: {r['stage']}", size=r["size"],
+                                 ours=r.get("designs_per_s", r["size"] / r["seconds"]), unit="designs/s",
+                                 peer="", peer_rate=None, ratio=None, device=r["device"], precision="float64",
+                                 check=_fmt(r.get("check", ""))))
     elif name == "mjx":
         path = out / "bench_mjx.json"
         if path.exists():

@@ -62,3 +62,38 @@ def test_concurrent_batched_solves_do_not_deadlock():
     """)
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=240)
     assert res.returncode == 0 and "done" in res.stdout, res.stderr[-2000:]
+
+
+@pytest.mark.parametrize("shapes", [((7, 5, 5), (7, 5, 5)), ((5, 1), (3, 1, 5)), ((4, 6, 3), (3, 2))])
+def test_matmul_both_paths_match_numpy(shapes):
+    rng = np.random.default_rng(1)
+    A, B = rng.normal(size=shapes[0]), rng.normal(size=shapes[1])
+    for fused in (True, False, None):
+        np.testing.assert_allclose(linalg.matmul(A, B, fused=fused), A @ B, rtol=1e-13, atol=1e-13)
+    Ac = A + 1j * rng.normal(size=A.shape)
+    np.testing.assert_allclose(linalg.matmul(Ac, B, fused=True), Ac @ B, rtol=1e-13, atol=1e-13)
+
+
+def test_gpu_code_path_gives_the_same_designs(monkeypatch):
+    """The broadcast-sum products the GPU takes, run here on the CPU: same gains and diagnostics."""
+    import uavland_jax as ul
+    from uavland_jax.controllers import design
+
+    rng = np.random.default_rng(0)
+    plant = ul.Plant.ardrone(m=rng.uniform(0.3, 1.5, 6), l=rng.uniform(0.02, 0.2, 6))
+    distinct = {"x": [-2.0, -3.0, -4.0, -5.0, -6.0], "y": [-2.5, -3.0, -4.0, -5.0, -6.0]}
+    cases = [("coupled", None, 5e-3), ("coupled", distinct, 1e-9), ("decoupling", None, 5e-3)]
+    ref = [design(plant, c, p) for c, p, _ in cases]
+    monkeypatch.setattr(jax, "default_backend", lambda: "gpu")
+    assert linalg.matmul(np.eye(2), np.eye(2)).shape == (2, 2)
+    with jax.disable_jit():  # trace afresh, with the patched backend
+        for (c, p, tol), d_ref in zip(cases, ref, strict=True):
+            d = design.__wrapped__(plant, c, p)
+            for ax, pl in d.placements.items():
+                r = d_ref.placements[ax]
+                np.testing.assert_allclose(pl.K, r.K, rtol=1e-9, atol=1e-12)
+                np.testing.assert_allclose(pl.coeffs_achieved, r.coeffs_achieved, rtol=1e-9, atol=1e-9)
+                # alpha of a k-fold repeated root moves by ~eps^(1/k) |root| under rounding (the paper's
+                # poles are 5-fold): tight only for distinct poles
+                np.testing.assert_allclose(pl.alpha, r.alpha, rtol=tol, atol=tol)
+                np.testing.assert_array_equal(pl.reason, r.reason)

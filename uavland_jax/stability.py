@@ -10,12 +10,14 @@ Polynomials are coefficient arrays in descending powers, `(..., n + 1)`, as `num
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from uavland_jax.linalg import matmul
 from uavland_jax.models import MODELS, _check
 from uavland_jax.plant import Plant
 
@@ -38,9 +40,10 @@ def faddeev_leverrier(A: jax.Array) -> tuple[jax.Array, jax.Array]:
     Ms = []
     M = jnp.zeros_like(A)
     for k in range(1, n + 1):
-        M = A @ M + coeffs[-1][..., None, None] * eye
+        M = matmul(A, M) + coeffs[-1][..., None, None] * eye
         Ms.append(M)
-        coeffs.append(-jnp.trace(A @ M, axis1=-2, axis2=-1) / k)
+        # trace(A M) = sum_ij A_ij M_ji, without forming the product
+        coeffs.append(-jnp.sum(A * jnp.swapaxes(M, -1, -2), axis=(-2, -1)) / k)
     return jnp.stack(coeffs, axis=-1), jnp.stack(Ms, axis=-3)
 
 
@@ -96,7 +99,7 @@ def polyval_matrix(coeffs: jax.Array, A: jax.Array) -> jax.Array:
     eye = jnp.eye(n, dtype=A.dtype)
     P = coeffs[..., 0, None, None] * jnp.broadcast_to(eye, A.shape)
     for k in range(1, coeffs.shape[-1]):
-        P = A @ P + coeffs[..., k, None, None] * eye
+        P = matmul(A, P) + coeffs[..., k, None, None] * eye
     return P
 
 
@@ -106,14 +109,19 @@ def taylor_shift(coeffs: jax.Array, a: jax.Array) -> jax.Array:
     Args:
       coeffs: (..., n + 1) descending powers. a: (...,) shift.
     """
+    return jnp.stack(_taylor_shift_columns(list(jnp.moveaxis(coeffs, -1, 0)), a), axis=-1)
+
+
+def _taylor_shift_columns(c: list[jax.Array], a: jax.Array) -> list[jax.Array]:
+    """`taylor_shift` on the coefficients as a list of (...,) columns (elementwise only)."""
     # repeated synthetic division by (s + a) (Horner's scheme for the Taylor shift)
-    c = list(jnp.moveaxis(coeffs, -1, 0))
+    c = list(c)
     n = len(c) - 1
     a = -jnp.asarray(a)
     for i in range(n):
         for j in range(1, n + 1 - i):
             c[j] = c[j] + a * c[j - 1]
-    return jnp.stack(c, axis=-1)
+    return c
 
 
 def routh_column(coeffs: jax.Array) -> jax.Array:
@@ -126,27 +134,39 @@ def routh_column(coeffs: jax.Array) -> jax.Array:
       (..., n + 1). A zero or non-finite entry marks the singular cases (roots on or
       symmetric about the imaginary axis), which are not strictly stable.
     """
-    coeffs = coeffs / coeffs[..., :1]
-    n = coeffs.shape[-1] - 1
+    return jnp.stack(_routh_columns(list(jnp.moveaxis(coeffs, -1, 0))), axis=-1)
+
+
+def _routh_columns(c: list[jax.Array]) -> list[jax.Array]:
+    """`routh_column` on the coefficients as a list of (...,) columns.
+
+    Written on per-coefficient arrays (no slicing or stacking of a trailing axis), so that inside
+    the bisection loop of `hurwitz` the whole test is one elementwise expression that XLA fuses.
+    """
+    n = len(c) - 1
+    c = [ck / c[0] for ck in c]
     width = n // 2 + 1
-    pad = 2 * width - (n + 1)
-    c = jnp.concatenate([coeffs, jnp.zeros((*coeffs.shape[:-1], pad + 2), dtype=coeffs.dtype)], axis=-1)
-    prev, cur = c[..., 0 : 2 * width : 2], c[..., 1 : 2 * width + 1 : 2]
-    column = [prev[..., 0], cur[..., 0]]
-    zero = jnp.zeros_like(prev[..., :1])
+    zero = jnp.zeros_like(c[0])
+    c = c + [zero] * (2 * width + 2 - len(c))
+    prev, cur = c[0 : 2 * width : 2], c[1 : 2 * width + 1 : 2]
+    column = [prev[0], cur[0]]
     for _ in range(n - 1):
-        prev_shift = jnp.concatenate([prev[..., 1:], zero], axis=-1)
-        cur_shift = jnp.concatenate([cur[..., 1:], zero], axis=-1)
-        nxt = (cur[..., :1] * prev_shift - prev[..., :1] * cur_shift) / cur[..., :1]
+        nxt = [(cur[0] * (prev[j + 1] if j + 1 < width else zero) - prev[0] * (cur[j + 1] if j + 1 < width else zero))
+               / cur[0] for j in range(width)]
         prev, cur = cur, nxt
-        column.append(cur[..., 0])
-    return jnp.stack(column[: n + 1], axis=-1)
+        column.append(cur[0])
+    return column[: n + 1]
+
+
+def _is_hurwitz_columns(c: list[jax.Array]) -> jax.Array:
+    col = _routh_columns(c)
+    ok = functools.reduce(jnp.logical_and, [x > 0 for x in col])
+    return ok & functools.reduce(jnp.logical_and, [jnp.isfinite(x) for x in c])
 
 
 def is_hurwitz(coeffs: jax.Array) -> jax.Array:
     """Routh-Hurwitz: True where every root has a strictly negative real part."""
-    col = routh_column(coeffs)
-    return jnp.all(col > 0, axis=-1) & jnp.all(jnp.isfinite(coeffs), axis=-1)
+    return _is_hurwitz_columns(list(jnp.moveaxis(jnp.asarray(coeffs), -1, 0)))
 
 
 class Hurwitz(NamedTuple):
@@ -189,11 +209,12 @@ def hurwitz(coeffs: jax.Array, iterations: int = 60) -> Hurwitz:
     finite = jnp.all(jnp.isfinite(coeffs), axis=-1) & jnp.isfinite(R)
     R = jnp.where(finite, R, 1.0)
     safe = jnp.where(finite[..., None], coeffs, 1.0)
+    columns = list(jnp.moveaxis(safe, -1, 0))  # per-coefficient arrays: the loop body stays elementwise
 
     def step(_, bounds):
         lo, hi = bounds  # invariant: p(s - lo) Hurwitz, p(s - hi) not
         mid = 0.5 * (lo + hi)
-        ok = is_hurwitz(taylor_shift(safe, mid))
+        ok = _is_hurwitz_columns(_taylor_shift_columns(columns, mid))
         return jnp.where(ok, mid, lo), jnp.where(ok, hi, mid)
 
     lo, hi = jax.lax.fori_loop(0, iterations, step, (-R, R))

@@ -258,6 +258,24 @@ def rollout(plant: Plant, outer: OuterGains, *, arm: ArmGains | None = None, sce
     Returns:
       (Metrics, Record or None), leading axes = the broadcast batch shape.
     """
+    fn, args, dname, shape = prepare(plant, outer, arm=arm, scenario=scenario, dt_sim=dt_sim, n_sub=n_sub,
+                                     t_max=t_max, batch=batch, dtype=dtype, record=record)
+    # float32 is traced with x64 off, so that no float64 constant (eye, zeros) promotes the step.
+    with jax.enable_x64(dname != "float32"):
+        metrics, rec = fn(*args)
+    unflat = lambda x: x.reshape(shape + x.shape[1:])  # noqa: E731
+    rec = None if rec is None else jax.tree_util.tree_map(unflat, rec)
+    return jax.tree_util.tree_map(unflat, metrics), rec
+
+
+def prepare(plant: Plant, outer: OuterGains, *, arm: ArmGains | None = None, scenario: Any = None,
+            dt_sim: float = 1e-3, n_sub: int = 1, t_max: float | None = None, batch: str = "auto",
+            dtype: Any = jnp.float64, record: bool = False):
+    """`rollout`'s jitted function and flattened arguments, for ahead-of-time lowering (benchmarks).
+
+    Returns (fn, args, dtype name, batch shape); `fn(*args)` (under `jax.enable_x64(dtype !=
+    "float32")`) gives the flat (Metrics, Record | None). Arguments as `rollout`.
+    """
     arm = ArmGains.paper() if arm is None else arm
     sc = coerce(scenario)
     t_max = sc.horizon() if t_max is None else t_max
@@ -275,12 +293,7 @@ def rollout(plant: Plant, outer: OuterGains, *, arm: ArmGains | None = None, sce
     outer_b = OuterGains(K=flat(outer.K, (6, 18)), use_cm=flat(outer.use_cm, ()))
     args = _cast((plant_b, outer_b, arm, jnp.asarray(moves(sc)), sc.tol, sc.timeout), jnp.dtype(dname))
     fn = _compiled(float(dt_sim), dname, n_ticks, int(n_sub), bool(record), batch)
-    # float32 is traced with x64 off, so that no float64 constant (eye, zeros) promotes the step.
-    with jax.enable_x64(dname != "float32"):
-        metrics, rec = fn(*args)
-    unflat = lambda x: x.reshape(shape + x.shape[1:])  # noqa: E731
-    rec = None if rec is None else jax.tree_util.tree_map(unflat, rec)
-    return jax.tree_util.tree_map(unflat, metrics), rec
+    return fn, args, dname, shape
 
 
 def _stack_designs(plant: Plant, designs: Any, model: str) -> tuple[list[str], list[str], OuterGains, list[bool]]:

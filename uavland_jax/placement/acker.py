@@ -34,5 +34,5 @@ def acker(A: jax.Array, B: jax.Array, poles: jax.Array) -> Placement:
     e_n = jnp.zeros((*batch, n)).at[..., -1].set(1.0)
     # q^T = e_n^T C^-1, i.e. C^T q = e_n
     q = linalg.solve(jnp.swapaxes(C, -1, -2), e_n[..., None])
-    K = jnp.swapaxes(q, -1, -2) @ polyval_matrix(coeffs, A)
+    K = linalg.matmul(jnp.swapaxes(q, -1, -2), polyval_matrix(coeffs, A))
     return diagnose(A, B, K, poles)

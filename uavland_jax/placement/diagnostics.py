@@ -75,7 +75,7 @@ def ctrb_matrix(A: jax.Array, B: jax.Array) -> jax.Array:
     """Controllability matrix [B, AB, ..., A^(n-1) B], shape (..., n, n p)."""
     blocks = [B]
     for _ in range(A.shape[-1] - 1):
-        blocks.append(A @ blocks[-1])
+        blocks.append(linalg.matmul(A, blocks[-1]))
     return jnp.concatenate(blocks, axis=-1)
 
 
@@ -89,7 +89,7 @@ def ctrb_measure(A: jax.Array, B: jax.Array) -> jax.Array:
         cond = jnp.sqrt(n) * jnp.linalg.norm(linalg.inv(Cn), axis=(-2, -1))
     else:
         # multi-input: cond_F(C) ~ sqrt(cond_F(C C^T)), of the same order
-        gram = Cn @ jnp.swapaxes(Cn, -1, -2)
+        gram = linalg.matmul(Cn, jnp.swapaxes(Cn, -1, -2))
         cond = jnp.sqrt(jnp.linalg.norm(gram, axis=(-2, -1)) * jnp.linalg.norm(linalg.inv(gram), axis=(-2, -1)))
     measure = 1.0 / cond
     return jnp.where(jnp.isfinite(measure) & jnp.all(rows > 0, axis=-1), measure, 0.0)
@@ -115,7 +115,7 @@ def diagnose(A: jax.Array, B: jax.Array, K: jax.Array, poles: jax.Array,
     """
     poles = jnp.asarray(poles)
     requested, asym = real_poly_from_roots(poles)
-    achieved = charpoly(A - B @ K)
+    achieved = charpoly(A - linalg.matmul(B, K))
     rho = jnp.max(jnp.abs(poles), axis=-1)
     err = pole_error(achieved, requested, rho)
     ctrb = ctrb_measure(A, B)

@@ -1,0 +1,51 @@
+#!/usr/bin/env bash
+# The GPU benchmark batch, as run on the lent device (one call per group, see reports/benchmarks.md).
+#
+#   bash benchmarks/device.sh OUT_DIR STAGE...      STAGE in: design profile hinge peers sweep mjx tune
+#                                                   design-big profile-1e6 mjx-big
+#
+# Run from the repository root on a machine whose Python lacks mujoco / pydantic / control: the
+# wheels in .whl/ and .whl_extra/ (cp312; how to fetch them: reports/benchmarks.md) are installed
+# into /tmp/site first. Every stage has its own time limit and log, so one slow stage cannot take
+# the others' results with it.
+set -u
+OUT=${1:?usage: device.sh OUT_DIR STAGE...}
+shift
+mkdir -p "$OUT"
+if ! python3 -c "import mujoco, pydantic, control" 2>/dev/null; then
+  python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site \
+    .whl/*.whl .whl_extra/*.whl || exit 1
+  export PYTHONPATH=/tmp/site:$PWD
+else
+  export PYTHONPATH=$PWD
+fi
+{ nvidia-smi --query-gpu=name,memory.total,clocks.max.sm,driver_version --format=csv; nproc;
+  python3 -c "import jax; print(jax.__version__, jax.devices())"; } > "$OUT/machine.txt" 2>&1
+cat "$OUT/machine.txt"
+for stage in "$@"; do
+  t0=$(date +%s)
+  case $stage in
+    design) timeout 200 python3 benchmarks/bench_design.py --sizes 1000 1000000 10000000 --repeats 3 \
+              --cap-python-control 1000 --cap-numpy 100000 --out "$OUT/design.json" ;;
+    profile) timeout 150 python3 benchmarks/bench_profile.py --size 1000000 10000000 --repeats 3 \
+              --out "$OUT/profile.json" ;;
+    hinge) timeout 150 python3 benchmarks/bench_hinge.py --batch 1000 10000 100000 1000000 --steps 1000 \
+              --repeats 2 --json "$OUT/hinge.json" ;;
+    peers) timeout 150 python3 benchmarks/bench_peers.py --sizes 1000000 --hinge-sizes 100000 --steps 500 \
+              --cap 100000 --hinge-cap 1000 --repeats 2 --json "$OUT/peers.json" ;;
+    sweep) timeout 150 python3 benchmarks/bench_sweep.py --repeat 2 ;;
+    mjx) timeout 330 python3 benchmarks/bench_mjx.py --out "$OUT" --batches 1024 4096 16384 65536 \
+              --batches64 1024 4096 16384 --ticks 1000 --c-procs "$(nproc)" --c-ticks 2000 ;;
+    design-big) timeout 150 python3 benchmarks/bench_design.py --sizes 1000000 10000000 --repeats 3 \
+              --cap-python-control 300 --cap-numpy 30000 --out "$OUT/design.json" ;;
+    profile-1e6) timeout 100 python3 benchmarks/bench_profile.py --size 1000000 --repeats 3 \
+              --out "$OUT/profile.json" ;;
+    mjx-big) timeout 230 python3 benchmarks/bench_mjx.py --out "$OUT" --batches 16384 65536 --dtypes float32 \
+              --c-procs 0 --ticks 1000 ;;
+    tune) timeout 240 python3 benchmarks/bench_tune.py --starts 6 --iters 60 --lr 0.3 --patience 30 \
+              --out "$OUT/bench_tune_gpu.md" ;;
+    *) echo "unknown stage $stage"; continue ;;
+  esac > "$OUT/$stage.log" 2>&1
+  echo "== $stage: exit $? in $(( $(date +%s) - t0 )) s"
+  tail -n 25 "$OUT/$stage.log"
+done
