@@ -34,6 +34,7 @@ def test_paper_rejects_unknown_level(tmp_path):
 _MJX_T_MAX = 0.5
 
 
+@pytest.mark.slow
 def test_paper_mjx_writes_the_hinge_levels_table_and_figures(tmp_path):
     out = tmp_path / "paper_mjx"
     res = CliRunner().invoke(app, ["paper", "--level", "mjx", "--t-max", str(_MJX_T_MAX), "--out", str(out)])

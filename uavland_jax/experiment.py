@@ -108,6 +108,10 @@ def mjx_quantities(rec: Any, plant: Plant, outer: Any, scenario: Scenario | None
     errors tick by tick, as the controller did; and the outer loop's output u = -K xi (r_ddot_EE,d,
     Delta tau_att) by evaluating the same law (`arm.control.control_law`, numpy) on them. The
     replay reproduces the recorded torques to `REPLAY_CTRL_ATOL` (checked; a warning if not).
+    After a failure (diverged, nonfinite) MJX freezes the state but not the controller's
+    integrators, so the recorded commands would keep ramping on a frozen state; from the failure
+    tick on, every quantity is held at that tick's value, as the hinge level does (it freezes its
+    integrators too).
 
     Args:
       rec: one configuration's Record (leading axis: ticks), numpy or jax arrays.
@@ -128,7 +132,7 @@ def mjx_quantities(rec: Any, plant: Plant, outer: Any, scenario: Scenario | None
     from uavland_jax.arm import model as arm_model
     from uavland_jax.arm.control import ArmGains, CtrlState, control_law
     from uavland_jax.arm.reference import sense_c
-    from uavland_jax.arm.scenario import coerce, moves
+    from uavland_jax.arm.scenario import DIVERGED, NONFINITE, coerce, moves
 
     to_np = lambda tree: jax.tree_util.tree_map(lambda x: np.asarray(x, np.float64), tree)  # noqa: E731
     p, o = to_np(plant), to_np(outer)
@@ -146,9 +150,11 @@ def mjx_quantities(rec: Any, plant: Plant, outer: Any, scenario: Scenario | None
     i = arm_model.ids(m)
     data = mujoco.MjData(m)
     keep = np.arange(0, len(t), max(int(every), 1))
+    fail = np.flatnonzero(np.isin(np.asarray(rec.status), (DIVERGED, NONFINITE)))
+    ticks = np.minimum(keep, fail[0]) if fail.size else keep             # held from the failure on
     out = {key: np.zeros((len(keep), 3)) for key in ("r_cm", "r_ee", "w", "a_EE", "d_tau_att")}
     err = 0.0
-    for n, k in enumerate(keep):
+    for n, k in enumerate(ticks):
         data.qpos[:], data.qvel[:] = qpos[k], qvel[k]
         mujoco.mj_fwdPosition(m, data)
         mujoco.mj_fwdVelocity(m, data)
@@ -163,8 +169,8 @@ def mjx_quantities(rec: Any, plant: Plant, outer: Any, scenario: Scenario | None
                       f"commands within {REPLAY_CTRL_ATOL} N m, found {err:.3g} N m; a_EE and d_tau_att "
                       f"in the series may be off", RuntimeWarning, stacklevel=2)
     n_arm = arm_model.N_ARM
-    out.update(t=t[keep], euler=Phi[keep], setpoint=r_d[keep], segment=idx[keep], tau=ctrl[keep, :n_arm],
-               f_T=ctrl[keep, n_arm], ctrl_error=np.asarray(err))
+    out.update(t=t[keep], euler=Phi[ticks], setpoint=r_d[ticks], segment=idx[ticks], tau=ctrl[ticks, :n_arm],
+               f_T=ctrl[ticks, n_arm], ctrl_error=np.asarray(err))
     return out
 
 
@@ -296,7 +302,7 @@ def plot_torques(series: pd.DataFrame, axes: Any = None, t_max: float | None = N
 
     controllers = list(dict.fromkeys(map(str, series["controller"])))
     if axes is None:
-        _, axes = plt.subplots(len(controllers), 1, figsize=(7, 2.6 * len(controllers)), sharex=True,
+        _, axes = plt.subplots(len(controllers), 1, figsize=(8, 2.6 * len(controllers)), sharex=True,
                                squeeze=False)
         axes = axes[:, 0]
     joints = [c for c in series.columns if c.startswith("tau_") and c[4:].isdigit()]
@@ -309,7 +315,8 @@ def plot_torques(series: pd.DataFrame, axes: Any = None, t_max: float | None = N
         ax.set_ylabel("tau_j [N m]")
         ax.set_title(f"{controller}: joint torques of the arm (MJX)", fontsize=9)
         ax.grid(True, lw=0.3)
-        ax.legend(loc="upper right", fontsize=6, ncol=7)
+    if joints:  # outside the panels: the torques fill them
+        axes[0].legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7)
     axes[-1].set_xlabel("t [s]")
     return axes
 

@@ -633,9 +633,10 @@ def achieved_poles(df: pd.DataFrame, axis: str, prefix: str = "") -> np.ndarray:
     characteristic polynomial of A - B K (`{prefix}coeffs_achieved_{axis}_{k}`, k = 0..n, descending
     powers); this takes its roots as `numpy.roots` does (eigenvalues of the companion matrix),
     batched over the rows, on the CPU. Rows with a non-finite or zero leading coefficient give NaN.
-    Root finding limits the accuracy of a repeated root of multiplicity m to about eps^(1/m) |lam|
-    (1e-8 relative for a double pole): that is conditioning, not a placement error, which the stored
-    `pole_error_<axis>` measures on the polynomial itself.
+    A repeated root of multiplicity m moves by about (relative coefficient error)^(1/m) |lam|: the
+    double pole -5 of the paper's decoupling design shows ~1e-6 from coefficient errors of ~1e-13.
+    That is the sensitivity of a repeated root (of the polynomial and of A - B K alike), not a
+    failed placement; the stored `pole_error_<axis>` measures the polynomial itself.
 
     Raises:
       MissingColumns: no coefficient column, a gap in k, or a count that is not the number of
@@ -792,7 +793,7 @@ def pole_map(df: pd.DataFrame, axis: str = "x", color: str = "alpha", ax: Any = 
     ax.set_ylabel(f"Im lam_{axis} [1/s]")
     ax.grid(True, lw=0.3)
     if use or out["failed"] is not None:
-        ax.legend(fontsize=7, loc="best")
+        ax.legend(fontsize=6 if use else 7, loc="best", framealpha=0.85)
     default = f"poles of axis {axis}: requested (o) vs achieved (.)" if use else f"requested poles of axis {axis}"
     ax.set_title(title or default, fontsize=9)
     return out

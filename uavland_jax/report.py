@@ -410,6 +410,8 @@ def sweep_figures(frame: pd.DataFrame, sel: Selection, sw: Sequence[str]) -> lis
         return bool(cols) and any(rows[cols].nunique().max() > 1 for _, rows in _cases(frame))
 
     pole_axes = [a for a in ("x", "y", "z", "psi") if f"alpha_{a}" in frame and swept_poles(a, ("_re", "_im"))]
+    from uavland_jax.placement.diagnostics import POLE_TOL
+
     for axis in pole_axes[:2]:
         achieved = plots.has_achieved(frame, axis)
         pc = color or "alpha"
@@ -432,8 +434,10 @@ def sweep_figures(frame: pd.DataFrame, sel: Selection, sw: Sequence[str]) -> lis
                     f"(greedy), achieved poles as roots of the stored polynomial (not recomputed); red crosses: "
                     f"the largest displacement of designs that are not ok; black: median per {x} cell of the "
                     f"largest displacement per design. Exact placements sit at the 1e-16 floor. A repeated "
-                    f"requested pole shows about eps^(1/m) |lam| (1e-7 for a double pole at -5) from root "
-                    f"finding alone; the stored pole_error_{axis} measures the polynomial itself.",
+                    f"requested pole of multiplicity m moves by about (coefficient error)^(1/m) |lam| (~1e-6 for "
+                    f"a double pole at -5 with 1e-13 coefficient errors): the sensitivity of a repeated root, not "
+                    f"a failed placement; the stored pole_error_{axis} (tolerance {POLE_TOL:g}) measures the "
+                    f"polynomial itself.",
                     lambda axis=axis: facet(frame, lambda r, ax, t: plots.pole_displacement(r, axis, x, ax=ax,
                                                                                              title=t)),
                 ))
