@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Regenerate the kept reports of the default study (the example sweeps and the Section IV run).
+# Regenerate the kept reports of the default study (the example sweeps and the Section IV runs at
+# the hinge and the MJX level).
 #
 #   reports/regenerate.sh
 #
@@ -25,4 +26,9 @@ for name in $STUDIES; do
 done
 [ -f results/section4/timeseries.parquet ] || $UAVLAND paper --out results/section4
 $UAVLAND report results/section4 --out reports/section4
+# The MJX level (arm + UAV, ~80 s on the 2-core CPU). Its 75 s x 3 controllers series is 3 MB of
+# parquet, so, like section4, the run goes to results/ (fig_*.png there) and the kept report,
+# drawn from it, to reports/paper_mjx.
+[ -f results/paper_mjx/timeseries.parquet ] || $UAVLAND paper --level mjx --out results/paper_mjx
+$UAVLAND report results/paper_mjx --out reports/paper_mjx
 $PYTHON -c "from uavland_jax.report import write_index; print(write_index('reports'))"
