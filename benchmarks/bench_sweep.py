@@ -76,7 +76,8 @@ def main() -> None:
         return min(times)
 
     eval_s = best(lambda: jax.block_until_ready({c: compiled(c, 0) for c in compiled.cases}))
-    d2h_s = best(lambda: {c: {k: np.asarray(v) for k, v in compiled(c, 0).items()} for c in compiled.cases})
+    # as the runner does it (`runner._columns`): one device_get of all columns of a case
+    d2h_s = best(lambda: {c: jax.device_get(compiled(c, 0)) for c in compiled.cases})
     tmp = Path(tempfile.mkdtemp(prefix="bench_sweep_"))
     try:
         table = runner_mod.chunk_table(space, compiled, outs, 0, chunk)

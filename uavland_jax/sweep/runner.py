@@ -83,9 +83,11 @@ def _columns(space: DesignSpace, case: Case, out: dict[str, jax.Array], start: i
              n: int) -> dict[str, np.ndarray]:
     """Host columns of one case of one chunk, padding dropped, in output order."""
     keep = space.config.run.columns
-    host = {k: np.asarray(v)[:n] for k, v in out.items()
-            if keep is None or k in ("ok", "status") or k in space.columns
-            or any(fnmatch.fnmatchcase(k, p) for p in keep)}
+    selected = {k: v for k, v in out.items()
+                if keep is None or k in ("ok", "status") or k in space.columns
+                or any(fnmatch.fnmatchcase(k, p) for p in keep)}
+    # one device_get: every column's copy to the host starts before the first is waited for
+    host = {k: np.asarray(v)[:n] for k, v in jax.device_get(selected).items()}
     cols: dict[str, np.ndarray] = {
         "design": np.arange(start, start + n, dtype=np.int64),
         "controller": np.zeros(n, np.int8),
