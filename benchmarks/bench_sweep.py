@@ -25,7 +25,6 @@ from pathlib import Path
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 import uavland_jax  # noqa: F401  (float64 on)
 from uavland_jax.sweep import load_config, parse
