@@ -10,11 +10,9 @@
 # reads only the stored results, and reports/index.html links the studies. Set UAVLAND / PYTHON
 # to use another interpreter (e.g. UAVLAND="python -m uavland_jax.cli"), STUDIES to pick studies.
 #
-# The kept stability_region and robustness results were computed on one H100 (43 s and 22 s);
-# on the 2-core CPU development box their chunk functions hung in XLA (all threads in futex
-# wait) at chunk sizes of 512 and more, so compute those two where a GPU is available, e.g.
-#   uavland sweep sweeps/stability_region.toml --out results/stability_region
-# there, copy results/<name> back, and run this script (complete results are not recomputed).
+# The kept stability_region and robustness results were first computed on a GPU, when their chunk
+# functions hung in XLA on the 2-core CPU box; since the placement code stopped calling batched
+# LAPACK (uavland_jax/linalg.py) they run on that CPU too (41 s and 26 s).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 UAVLAND=${UAVLAND:-uavland}
