@@ -4,20 +4,27 @@ Every level returns a dict of (B,) arrays (B designs), all computed on the devic
 
 * "linear" (always part of a row): the controller design (`uavland_jax.controllers.design`) with
   its gains `K_{axis}_{row}{col}` and per-axis diagnostics `pole_error_{axis}`, `ctrb_{axis}`,
-  `alpha_{axis}`, `ok_{axis}`, `reason_{axis}`; the attitude modes `w0_{x,y,z}`, `zeta_{x,y,z}`
-  and criterion (12) `criterion_{x,y,z}`; the requested poles `lam_{axis}_{k}_re/_im`; and,
-  for robustness sweeps, the fixed gains on the evaluation plant/model: `alpha_eval_{axis}`,
-  `stable_eval_{axis}` and `stable_eval` from the closed-loop characteristic polynomial of
-  A(eval) - B(eval) K(design) and Routh-Hurwitz (no eigenvalue routine on the batch axis).
+  `alpha_{axis}`, `ok_{axis}`, `reason_{axis}`, the achieved closed-loop characteristic polynomial
+  `coeffs_achieved_{axis}_{k}` (k = 0 .. n, descending powers, k = 0 the leading 1); the attitude
+  modes `w0_{x,y,z}`, `zeta_{x,y,z}` and criterion (12) `criterion_{x,y,z}`; the requested poles
+  `lam_{axis}_{k}_re/_im`; and, for robustness sweeps, the fixed gains on the evaluation
+  plant/model: `alpha_eval_{axis}`, `stable_eval_{axis}` and `stable_eval` from the closed-loop
+  characteristic polynomial of A(eval) - B(eval) K(design) and Routh-Hurwitz (no eigenvalue
+  routine on the batch axis).
 * "hinge": the linear columns plus the metrics of a closed-loop rollout of the Section IV
   experiment on the nonlinear hinged dynamics (`uavland_jax.rollout.rollout_batch`, metrics-only):
   `rollout_status`, `t_complete`, `t_end`, `segments`, `mse_pos`, `mse_att`, `max_path_dev`,
   `peak_acc`, `peak_dtau`, `peak_tilt`. Scenario parameters (`[scenario]`): `timeout` [s] per
   segment, `tol` [m] switching radius, `scale` of the default set-point moves (all sweepable).
-* "mjx": the linear columns plus the columns of `uavland_jax.arm.sweep_columns(space, case,
-  params, design) -> dict[str, Array]` once that module provides it.
+* "mjx": the linear columns plus the same rollout columns, under the same names, from the full
+  arm + hinge + UAV system in MuJoCo MJX (`uavland_jax.arm.sweep_columns`), and the joint-torque
+  peaks `tau_peak`, `tau_peak_1` .. `tau_peak_7` [N m]. The `level` column tells the two apart.
 A level whose module is not installed is a config error, raised before any work. A level
-function has the signature `fn(space, case, params, design) -> dict[str, (B,) Array]`.
+function has the signature `fn(space, case, params, design) -> dict[str, (B,) Array]`; a
+`status_code` entry (0 = fine, else a `STATUS` code) is folded into the row's `ok` and `status`.
+A level is traced into the chunk's evaluation program (`Level.fused`), or, where its own jitted
+program should be compiled once for every case of the sweep (MJX), called from the host between
+the chunk's programs (`fused=False`); see `chunk_function`.
 
 Row verdict: `ok` = design ok, parameters physical, and (robustness) stable on the eval plant;
 `status` (int code, `STATUS` names) is the first failing check.
@@ -69,18 +76,27 @@ class Case:
 
 @dataclasses.dataclass(frozen=True)
 class Level:
-    """An evaluation level: the modules it needs and its `sweep_columns` entry ("module:function")."""
+    """An evaluation level: the modules it needs and its `sweep_columns` entry ("module:function").
+
+    `fused`: the entry is traced into the chunk's jitted evaluation program (one program per case).
+    False: it is called from the host on the chunk's device arrays, between the chunk's programs,
+    and dispatches its own jitted program, which is then compiled once for every case of the sweep
+    (the MJX rollout compiles for ~15 s on the CPU; fused, each controller would compile it again).
+    Such an entry provides `entry.lower(space, case, params, design)` (abstract arguments) for the
+    dry run's memory analysis.
+    """
 
     name: str
     requires: tuple[str, ...]
     entry: str | None
+    fused: bool = True
 
 
 LEVELS: dict[str, Level] = {
     "linear": Level("linear", ("uavland_jax.controllers",), None),
     "hinge": Level("hinge", ("uavland_jax.rollout", "uavland_jax.scenario"),
                    "uavland_jax.sweep.evaluate:hinge_columns"),
-    "mjx": Level("mjx", ("uavland_jax.arm",), "uavland_jax.arm:sweep_columns"),
+    "mjx": Level("mjx", ("uavland_jax.arm",), "uavland_jax.arm:sweep_columns", fused=False),
 }
 
 
@@ -99,7 +115,7 @@ def resolve_level(name: str) -> Callable[..., dict[str, jax.Array]] | None:
     fn = getattr(importlib.import_module(module), func, None)
     if fn is None:
         raise ConfigError(
-            f"levels: level {name!r} needs {module}.{func}(plant, design, scenario, *, controller, model), "
+            f"levels: level {name!r} needs {module}.{func}(space, case, params, design), "
             f"which {module} does not provide yet; expected one of the available levels {available_levels()}"
         )
     return fn
@@ -172,6 +188,9 @@ def linear_columns(space: DesignSpace, case: Case, params: dict[str, jax.Array],
                 cols[f"K_{axis}_{i + 1}{j + 1}"] = K[..., i, j]
         for name in ("pole_error", "ctrb", "alpha", "ok", "reason"):
             cols[f"{name}_{axis}"] = getattr(pl, name)
+        # the achieved characteristic polynomial of A - B K, descending powers (k = 0 is the 1)
+        for k in range(pl.coeffs_achieved.shape[-1]):
+            cols[f"coeffs_achieved_{axis}_{k}"] = pl.coeffs_achieved[..., k]
     cols["alpha"] = d.alpha
     cols["reason"] = d.reason
     modes = eigfreq_damping(plant, case.model)
@@ -219,26 +238,34 @@ def evaluate_chunk(space: DesignSpace, case: Case, params: dict[str, jax.Array],
     cols, d = linear_columns(space, case, params, d)
     rollout = resolve_level(case.level)
     if rollout is not None:
-        extra = rollout(space, case, params, d)
-        status = extra.pop("status_code", None)
-        clash = set(extra) & set(cols)
-        if clash:
-            raise ValueError(f"level {case.level!r} returned columns of the linear level: {sorted(clash)}")
-        cols.update(extra)
-        if status is not None:
-            # a rollout failure counts where the linear design itself was fine
-            failed = (cols["status"] == 0) & (status != 0)
-            cols["status"] = jnp.where(failed, status, cols["status"]).astype(jnp.int8)
-            cols["ok"] = cols["ok"] & (status == 0)
+        cols = merge_level(case.level, cols, rollout(space, case, params, d))
     return cols
 
 
-def hinge_columns(space: DesignSpace, case: Case, params: dict[str, jax.Array], d: Any) -> dict:
-    """Section IV rollout on the nonlinear hinged dynamics with the design's gains (metrics only)."""
-    from uavland_jax.rollout import Metrics, Sim, rollout_batch
+def merge_level(level: str, cols: dict[str, jax.Array], extra: dict[str, jax.Array]) -> dict[str, jax.Array]:
+    """The linear columns `cols` with a level's columns `extra` added and its `status_code` folded
+    into `ok` and `status` (a rollout failure counts where the linear design itself was fine)."""
+    extra = dict(extra)
+    status = extra.pop("status_code", None)
+    clash = set(extra) & set(cols)
+    if clash:
+        raise ValueError(f"level {level!r} returned columns of the linear level: {sorted(clash)}")
+    cols = {**cols, **extra}
+    if status is not None:
+        failed = (cols["status"] == 0) & (status != 0)
+        cols["status"] = jnp.where(failed, status, cols["status"]).astype(jnp.int8)
+        cols["ok"] = cols["ok"] & (status == 0)
+    return cols
+
+
+def scenario_of(space: DesignSpace, params: dict[str, jax.Array]) -> Any:
+    """The chunk's Section IV scenarios, a `Scenario` with (B,) leading, for the rollout levels.
+
+    Scenario parameters (`[scenario]`, each (B,) or absent): `timeout` per segment [s], `tol`
+    switching radius [m], `scale` of the default set-point moves.
+    """
     from uavland_jax.scenario import DEFAULT_R0, DEFAULT_SETPOINTS, DEFAULT_TIMEOUT, DEFAULT_TOL, Scenario
 
-    plant = plant_of(params)
     shape = params["m"].shape
     r0 = jnp.asarray(DEFAULT_R0)
     sp = jnp.asarray(DEFAULT_SETPOINTS)
@@ -249,9 +276,24 @@ def hinge_columns(space: DesignSpace, case: Case, params: dict[str, jax.Array], 
         timeout=params.get("timeout", jnp.full(shape, DEFAULT_TIMEOUT)),
         tol=params.get("tol", jnp.full(shape, DEFAULT_TOL)),
     )
-    # the step count is static: long enough for the longest timeout of the sweep
-    t_final = sp.shape[0] * space.static_max("timeout", DEFAULT_TIMEOUT)
-    _, metrics = rollout_batch(plant, d.K, scenario, case.controller, Sim(t_final=t_final, record=False))
+    return scenario
+
+
+def horizon(space: DesignSpace) -> float:
+    """Simulated time of the rollout levels [s] (static): S x the sweep's largest timeout, so
+    that every run ends by its own rule (completed, timeout or failed) within it."""
+    from uavland_jax.scenario import DEFAULT_SETPOINTS, DEFAULT_TIMEOUT
+
+    return len(DEFAULT_SETPOINTS) * space.static_max("timeout", DEFAULT_TIMEOUT)
+
+
+def hinge_columns(space: DesignSpace, case: Case, params: dict[str, jax.Array], d: Any) -> dict:
+    """Section IV rollout on the nonlinear hinged dynamics with the design's gains (metrics only)."""
+    from uavland_jax.rollout import Metrics, Sim, rollout_batch
+
+    plant = plant_of(params)
+    sim = Sim(t_final=horizon(space), record=False)
+    _, metrics = rollout_batch(plant, d.K, scenario_of(space, params), case.controller, sim)
     cols = {name: getattr(metrics, name) for name in Metrics._fields if name != "status"}
     cols["rollout_status"] = metrics.status
     cols["status_code"] = jnp.where(metrics.status > 0, ROLLOUT_FAILED + metrics.status, 0)
@@ -262,12 +304,15 @@ def chunk_function(space: DesignSpace, case: Case, padded: int,
                    sharding: jax.sharding.Sharding | None = None) -> Callable[[jax.Array, jax.Array], dict]:
     """Jitted f(start, table) -> parameter and result columns of designs start .. start + padded - 1.
 
-    `sharding` (a `NamedSharding` over the design axis) splits the chunk over devices.
+    `sharding` (a `NamedSharding` over the design axis) splits the chunk over devices. A level
+    with `Level.fused` False is called between the jitted programs (see `Level`).
     Indices past the last design are clipped to it (padding of the last chunk, so that every
     chunk has one shape and one compilation); the caller drops those rows.
     """
     last = space.size - 1
     names: list[str] = []  # result column order as built (jit would sort a returned dict's keys)
+    ev_names: list[str] = []  # the same for the evaluation program alone
+    level = LEVELS[case.level]
 
     def generate(start: jax.Array, table: jax.Array) -> dict[str, jax.Array]:
         idx = jnp.minimum(start + jnp.arange(padded, dtype=jnp.int64), last)
@@ -276,28 +321,45 @@ def chunk_function(space: DesignSpace, case: Case, padded: int,
             idx = jax.lax.with_sharding_constraint(idx, sharding)
         return space.params(idx, table if table.shape[0] else None)
 
-    def evaluate(params: dict[str, jax.Array], d: Any) -> tuple[jax.Array, ...]:
-        cols = evaluate_chunk(space, case, params, d)
-        names[:] = list(cols)
+    def flat(cols: dict[str, jax.Array], order: list[str]) -> tuple[jax.Array, ...]:
+        order[:] = list(cols)
         # plant-independent diagnostics (model-free ctrb) come out unbatched
         return tuple(jnp.broadcast_to(v, (padded,)) for v in cols.values())
+
+    def evaluate(params: dict[str, jax.Array], d: Any) -> tuple[jax.Array, ...]:
+        if level.fused:
+            return flat(evaluate_chunk(space, case, params, d), ev_names)
+        return flat(linear_columns(space, case, params, d)[0], ev_names)
 
     # Three programs, not one. Fused into one XLA:CPU program, parameter generation, design and
     # columns ran orders of magnitude slower, or hung, from ~4096 designs per chunk on (measured
     # on 2 CPU cores: 1024 designs 0.04 s, 4096 designs > 180 s; the three parts separately
     # 0.003 s + 0.1 s + 0.002 s). Everything stays on the device between the calls.
     gen, des, ev = jax.jit(generate), jax.jit(lambda p: design_chunk(space, case, p)), jax.jit(evaluate)
+    # A level that is not fused (`Level.fused`: MJX) is called here, between the programs, on the
+    # device arrays. Its rollout program has no controller-dependent static argument, so every case
+    # of the sweep shares one compilation of it; traced into `ev`, it would compile once per case.
+    host_level = None if level.fused else resolve_level(case.level)
 
     def named(start: jax.Array, table: jax.Array) -> dict[str, jax.Array]:
         params = gen(start, table)
-        cols = ev(params, des(params))
-        return {**{k: params[k] for k in space.columns}, **dict(zip(names, cols, strict=True))}
+        d = des(params)
+        cols = dict(zip(ev_names, ev(params, d), strict=True))
+        if host_level is None:
+            names[:] = ev_names
+        else:
+            cols = merge_level(case.level, cols, host_level(space, case, params, d))
+            cols = dict(zip(list(cols), flat(cols, names), strict=True))
+        return {**{k: params[k] for k in space.columns}, **cols}
 
     def lower(start: jax.Array, table: jax.Array) -> Any:
         p = jax.eval_shape(gen, start, table)
-        return ev.lower(p, jax.eval_shape(des, p))
+        d = jax.eval_shape(des, p)
+        if host_level is not None:
+            return host_level.lower(space, case, p, d)  # its program dominates a chunk's memory
+        return ev.lower(p, d)
 
-    named.lower = lower  # for the dry run's memory analysis (the evaluation program)
+    named.lower = lower  # for the dry run's memory analysis (evaluation or host-level program)
     named.names = names
     return named
 
@@ -314,7 +376,10 @@ __all__ = [
     "chunk_function",
     "design_chunk",
     "evaluate_chunk",
+    "horizon",
     "linear_columns",
+    "merge_level",
     "plant_of",
     "resolve_level",
+    "scenario_of",
 ]
