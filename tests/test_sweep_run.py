@@ -87,6 +87,29 @@ def test_rows_and_columns(reference):
     np.testing.assert_array_equal(df["criterion_y"], df["f"] > 1)
 
 
+def test_achieved_polynomial_columns(reference):
+    """`coeffs_achieved_{axis}_{k}` (descending powers) are the charpoly of A - B K, and the same
+    columns as `controllers.design_columns` writes for the same design."""
+    from uavland_jax import design, design_columns
+    from uavland_jax.models import model_free_model
+
+    df = frame(reference)
+    A, B = (np.asarray(a) for a in model_free_model())
+    for ax, n in (("x", 3), ("z", 3)):
+        assert f"coeffs_achieved_{ax}_{n + 1}" not in df.columns
+        coeffs = df[[f"coeffs_achieved_{ax}_{k}" for k in range(n + 1)]].to_numpy()
+        K = df[[f"K_{ax}_1{j}" for j in range(1, n + 1)]].to_numpy()
+        for c, k in zip(coeffs[:3], K[:3], strict=True):
+            # numpy's eigenvalue route against Faddeev-LeVerrier; 1e-10 relative to the largest coefficient
+            np.testing.assert_allclose(c, np.poly(A - B @ k[None, :]), rtol=0, atol=1e-10 * np.abs(c).max())
+    d = design(Plant.ardrone(l=float(df.loc[0, "l"])), "model_free")
+    cols = design_columns(d, prefix="mf_")
+    for k in range(4):
+        np.testing.assert_allclose(cols[f"mf_coeffs_achieved_x_{k}"][0], df.loc[0, f"coeffs_achieved_x_{k}"],
+                                   rtol=1e-12)
+    assert cols["mf_coeffs_achieved_x_0"][0] == 1.0
+
+
 def test_linear_level_matches_references(tmp_path):
     """Coupled gains against PAPER_NOTES.md, the robustness columns against numpy eigenvalues."""
     from uavland_jax.models import coupled_model
@@ -203,12 +226,15 @@ def test_hinge_level_rows(tmp_path):
     assert not late["ok"].any() and linear["ok"].all()
 
 
-def test_mjx_level_without_sweep_columns_is_a_config_error(tmp_path):
+def test_mjx_level_is_available_and_a_missing_entry_is_a_config_error(tmp_path, monkeypatch):
+    from uavland_jax.arm import sweep_columns
     from uavland_jax.sweep import available_levels
 
-    if "mjx" in available_levels():
-        pytest.skip("uavland_jax.arm provides sweep_columns now; the level is available")
-    with pytest.raises(ConfigError, match="level 'mjx' needs"):
+    assert "mjx" in available_levels() and evaluate_mod.resolve_level("mjx") is sweep_columns
+    assert not evaluate_mod.LEVELS["mjx"].fused  # called from the host: one MJX compilation per sweep
+    monkeypatch.setitem(evaluate_mod.LEVELS, "mjx",
+                        evaluate_mod.Level("mjx", ("uavland_jax.arm",), "uavland_jax.arm:no_such_function"))
+    with pytest.raises(ConfigError, match="level 'mjx' needs uavland_jax.arm.no_such_function"):
         run(parse({"name": "x", "controllers": ["model_free"], "levels": ["mjx"]}), tmp_path / "r", log=quiet)
 
 
