@@ -247,3 +247,28 @@ def test_column_selection(tmp_path):
     results = [c for c in results if c not in config.tables() and not c.startswith(("J_", "k_")) and
                c not in ("m", "l", "g")]
     assert sorted(results) == ["K_x_11", "K_x_12", "K_x_13", "alpha", "alpha_x", "alpha_y", "alpha_z"]
+
+
+@pytest.mark.slow
+def test_rollouts_fly_the_evaluation_plant(tmp_path):
+    """Robustness: gains designed on the nominal plant, rolled out on the perturbed one."""
+    from uavland_jax.controllers import design
+    from uavland_jax.rollout import Sim, rollout_batch
+    from uavland_jax.scenario import DEFAULT_R0, DEFAULT_SETPOINTS, Scenario
+
+    config = parse({"name": "r", "controllers": ["decoupling"], "levels": ["hinge"],
+                    "plant": {"l": {"values": [0.05, 0.08]}}, "eval_plant": {"l": "2 * l"},
+                    "scenario": {"timeout": 3.0, "scale": 0.05}})
+    run(config, tmp_path / "res", log=quiet, tty=False)
+    df = load(tmp_path / "res").sort_values("design")
+    assert np.allclose(df["l_eval"], 2 * df["l"])
+    nominal, perturbed = Plant.ardrone(l=df["l"].to_numpy()), Plant.ardrone(l=df["l_eval"].to_numpy())
+    d = design(nominal, "decoupling")
+    np.testing.assert_allclose(df["K_x_11"], np.asarray(d.K["x"][:, 0, 0]), rtol=1e-12)
+    sim = Sim(t_final=4 * 3.0, record=False)  # the sweep's horizon: S set-points x the timeout
+    r0, sp = np.asarray(DEFAULT_R0), np.asarray(DEFAULT_SETPOINTS)
+    sc = Scenario.default(setpoints=r0 + 0.05 * (sp - r0), timeout=3.0)
+    _, on_eval = rollout_batch(perturbed, d.K, sc, "decoupling", sim)
+    _, on_nominal = rollout_batch(nominal, d.K, sc, "decoupling", sim)
+    np.testing.assert_allclose(df["mse_pos"], np.asarray(on_eval.mse_pos), rtol=1e-9)
+    assert not np.allclose(np.asarray(on_eval.mse_pos), np.asarray(on_nominal.mse_pos), rtol=1e-6)

@@ -51,7 +51,7 @@ from uavland_jax.arm.control import ArmGains, OuterGains, from_design
 from uavland_jax.arm.rollout import Metrics, simulate, system
 from uavland_jax.plant import Plant, field_names
 from uavland_jax.rollout import Status
-from uavland_jax.sweep.evaluate import ROLLOUT_FAILED, horizon, plant_of, scenario_of
+from uavland_jax.sweep.evaluate import ROLLOUT_FAILED, horizon, rollout_plant, scenario_of
 
 DT_SIM = 1e-3  # s, simulation step and control period (the hinge level's 1 kHz)
 DTYPE = "float64"
@@ -113,7 +113,7 @@ def sweep_inputs(space: Any, case: Any, params: dict[str, jax.Array], design: An
     """
     shape = params["m"].shape
     dtype = jnp.dtype(DTYPE)
-    plant = plant_of(params)
+    plant = rollout_plant(case, params)  # the evaluation plant in a robustness sweep
     plant = Plant(**{f: jnp.broadcast_to(getattr(plant, f), shape).astype(dtype) for f in field_names()})
     outer = from_design(case.controller, design)
     K = jnp.broadcast_to(outer.K, (*shape, 6, 18))

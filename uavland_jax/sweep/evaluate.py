@@ -146,6 +146,11 @@ def plant_of(params: dict[str, jax.Array], suffix: str = "") -> Plant:
     return Plant(**{f: params[f + suffix] for f in field_names()})
 
 
+def rollout_plant(case: Case, params: dict[str, jax.Array]) -> Plant:
+    """The plant a rollout level flies: the evaluation plant in a robustness sweep, else the design's."""
+    return plant_of(params, "_eval") if case.evaluated else plant_of(params)
+
+
 def _model_fn(controller: str) -> Callable[[Plant, str, str], tuple[jax.Array, jax.Array]]:
     from uavland_jax.models import coupled_model, decoupling_model, model_free_model
 
@@ -288,10 +293,14 @@ def horizon(space: DesignSpace) -> float:
 
 
 def hinge_columns(space: DesignSpace, case: Case, params: dict[str, jax.Array], d: Any) -> dict:
-    """Section IV rollout on the nonlinear hinged dynamics with the design's gains (metrics only)."""
+    """Section IV rollout on the nonlinear hinged dynamics with the design's gains (metrics only).
+
+    In a robustness sweep (`case.evaluated`) the gains designed on the nominal plant fly the
+    evaluation plant (`rollout_plant`), as the linear robustness columns judge them there.
+    """
     from uavland_jax.rollout import Metrics, Sim, rollout_batch
 
-    plant = plant_of(params)
+    plant = rollout_plant(case, params)
     sim = Sim(t_final=horizon(space), record=False)
     _, metrics = rollout_batch(plant, d.K, scenario_of(space, params), case.controller, sim)
     cols = {name: getattr(metrics, name) for name in Metrics._fields if name != "status"}
@@ -381,5 +390,6 @@ __all__ = [
     "merge_level",
     "plant_of",
     "resolve_level",
+    "rollout_plant",
     "scenario_of",
 ]
