@@ -39,7 +39,8 @@ def compare(a, b) -> tuple[bool, str]:
         x, y = a[col].to_numpy(), b[col].to_numpy()
         if np.issubdtype(x.dtype, np.floating):
             both_nan = np.isnan(x) & np.isnan(y)
-            d = np.where(both_nan, 0.0, np.abs(x - y))
+            with np.errstate(invalid="ignore"):  # inf - inf where both are inf (zeta of k <= m g l)
+                d = np.where(both_nan | (x == y), 0.0, np.abs(x - y))
             if np.any(np.isnan(d)):
                 return False, f"{col}: NaN in one run only"
             rel = float(np.max(d / np.maximum(np.abs(y), 1e-300))) if d.size else 0.0
