@@ -18,7 +18,8 @@ BAD = [
     ({**GOOD, "optimizer": {"learning_rate": float("nan")}}, "learning_rate"),
     ({**GOOD, "objective": {"dt": 1.0}}, "segment_time / 10"),
     ({**GOOD, "objective": {"weights": {"t_settle": -1.0}}}, "weights.t_settle"),
-    ({**GOOD, "objective": {"weights": {"t_settle": 0.0, "mse_pos": 0.0, "mse_att": 0.0}}}, "every weight"),
+    ({**GOOD, "objective": {"weights": {"t_settle": 0.0, "mse_pos": 0.0, "mse_att": 0.0, "path_dev": 0.0}}},
+     "every weight"),
     ({**GOOD, "objective": {"weights": {"speed": 1.0}}}, "speed"),
     ({**GOOD, "poles": {"zeta": [0.1, 1.2]}}, "hi < 1"),
     ({**GOOD, "poles": {"layout": {"x": ["real", "pair", "real", "real", "real"]}}}, "straddles"),
@@ -27,6 +28,15 @@ BAD = [
     ({**GOOD, "robust": {"spread": {"mass": 0.1}}}, "mass"),
     ({**GOOD, "robust": {"n": 0}}, "robust.n"),
     ({**GOOD, "scenario": {"tol": "1cm"}}, "scenario.tol"),
+    ({**GOOD, "objective": {"weights": {"path_dev": -1.0}}}, "weights.path_dev"),
+    ({**GOOD, "optimizer": {"strategy": "grid"}}, "optimizer.strategy"),
+    ({**GOOD, "optimizer": {"screen_fraction": 0.0}}, "optimizer.screen_fraction"),
+    ({**GOOD, "optimizer": {"screen_fraction": 1.0}}, "optimizer.screen_fraction"),
+    ({**GOOD, "optimizer": {"screen_fraction": float("nan")}}, "optimizer.screen_fraction"),
+    ({**GOOD, "optimizer": {"screen_fraction": 1}}, "optimizer.screen_fraction"),  # strict: an int is not a fraction
+    ({**GOOD, "optimizer": {"screen_sampler": "halton"}}, "optimizer.screen_sampler"),
+    ({**GOOD, "optimizer": {"screen_fraction": 0.95, "iters": 10, "starts": 4}}, "no iteration"),
+    ({**GOOD, "optimizer": {"screen_fraction": 0.05, "iters": 10, "starts": 4}}, "fewer than the 4 starts"),
 ]
 
 
@@ -40,6 +50,14 @@ def test_bad_config_rejected(data, match):
 def test_example_configs_parse(path):
     cfg = load_config(path)
     assert cfg.problem().param.size > 0
+
+
+def test_strategy_reaches_the_settings():
+    opt = {"strategy": "starts", "screen_fraction": 0.4, "screen_sampler": "uniform"}
+    cfg = parse_config({**GOOD, "optimizer": opt})
+    s = cfg.settings()
+    assert (s.strategy, s.screen_fraction, s.screen_sampler) == ("starts", 0.4, "uniform")
+    assert parse_config(GOOD).settings().strategy == "screen"  # the default
 
 
 def test_missing_file(tmp_path):

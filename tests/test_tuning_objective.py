@@ -51,3 +51,47 @@ def test_gradient_matches_finite_differences(controller, model):
         fd = (vals[:, 0] - vals[:, 1]) / (2 * _H)
         ad = np.asarray(dirs @ grad)
         np.testing.assert_allclose(ad, fd, rtol=_RTOL, atol=_ATOL, err_msg=f"{controller} at {th}")
+
+
+# Poles of a design that diverges within 0.15 s (coupled, paper model: gains ~4e4, found among
+# random starts); with the paper's coupled poles it is the y design that diverges (PAPER_NOTES 4).
+_DIVERGING = {"x": [-11.78, -10.07, -19.07, -17.73, -11.84], "y": [-12.70, -7.48, -7.67, -6.58, -16.61],
+              "z": [-5.36, -18.46, -14.88]}
+
+
+def test_gradient_finite_and_pointing_back_where_the_design_diverges():
+    """A diverging design keeps a finite objective and gradient (the frozen state is not stepped
+    again, RK4 stages see unit quaternions, rate and speed bound the state), and a small step
+    against the gradient lowers the objective: the gradient points back."""
+    par, vg, fwd = _problem("coupled", "paper")
+    plant = Plant.ardrone()
+    for poles in (None, _DIVERGING):
+        th = par.paper_theta() if poles is None else par.theta({ax: jnp.asarray(p, complex) for ax, p in poles.items()})
+        pr = Problem(param=par, model="paper", schedule=SCHEDULE, weights=WEIGHTS)
+        ev = evaluate(pr, th, plant, jax.tree.map(lambda a: a[None], plant), Scenario.default(**SCENARIO))
+        assert bool(ev.metrics.failed[0])
+        value, grad = vg(flatten(th))
+        assert np.isfinite(value) and np.all(np.isfinite(grad)) and np.linalg.norm(grad) > 0
+        step = flatten(th) - 1e-3 * grad / np.linalg.norm(grad)
+        assert float(fwd(step[None])[0]) < float(value)
+
+
+def test_smooth_path_deviation_bounds_the_rollouts():
+    """path_dev is a logsumexp over the same samples: at least the event-based rollout's max path
+    deviation (same dt, one set-point, so the same trajectory up to completion), at most that plus
+    the smooth max's bias log(N) / beta cm and 2 mm for the hold after completion, which the event
+    window leaves out (the path stays within the 1 cm ball there)."""
+    from uavland_jax.controllers import design
+    from uavland_jax.rollout import Sim, rollout
+    from uavland_jax.tuning import smooth_rollout
+
+    plant = Plant.ardrone()
+    sc = Scenario.default(setpoints=[[0.9, 0.1, 0.6]])
+    sched = Schedule(segment_time=3.0, dt=5e-3)
+    for controller in ("model_free", "decoupling"):
+        K = design(plant, controller).K
+        m = smooth_rollout(plant, K, sc, controller, sched)
+        _, ev = rollout(plant, K, sc, controller, Sim(dt=sched.dt, t_final=3.0, record=False))
+        n = sched.steps_per_segment()
+        dev, smooth = float(ev.max_path_dev), float(m.path_dev)
+        assert dev - 1e-6 <= smooth <= dev + np.log(n) / sched.beta * 0.01 + 2e-3, (controller, dev, smooth)

@@ -29,7 +29,7 @@ Layout (every table is optional; `name` and `controller` are required)::
     combine = "sum"                 # or "smooth_max"
     reduce = "mean"                 # over robust plants, or "smooth_max"
     fail_penalty = 10.0
-    [objective.weights]             # t_settle, mse_pos, mse_att, effort, peak_acc, peak_dtau, peak_tilt
+    [objective.weights]             # t_settle, mse_pos, mse_att, effort, peak_acc, peak_dtau, peak_tilt, path_dev
     [objective.scales]
 
     [robust]                        # robust tuning over sampled plants (n = 1: the nominal only)
@@ -46,6 +46,9 @@ Layout (every table is optional; `name` and `controller` are required)::
     patience = 20
     min_delta = 1e-4
     max_consecutive_errors = 5
+    strategy = "screen"             # screen-then-refine (uavland_jax.tuning.screen), or "starts"
+    screen_fraction = 0.25          # of the starts x iters rollouts, spent on the screen
+    screen_sampler = "sobol"        # or "uniform"
 
     [eval]                          # fresh re-evaluation of paper vs tuned poles
     dt = 0.001                      # s, hinge-level event-based rollout (rollout.rollout)
@@ -107,6 +110,7 @@ class MetricTable(_Model):
     peak_acc: Number | None = None
     peak_dtau: Number | None = None
     peak_tilt: Number | None = None
+    path_dev: Number | None = None
 
 
 class ObjectiveConfig(_Model):
@@ -163,6 +167,20 @@ class OptimizerConfig(_Model):
     patience: Annotated[int, Strict(), Field(ge=1)] = 20
     min_delta: Annotated[float, Strict(), AllowInfNan(False), Field(ge=0)] = 1e-4
     max_consecutive_errors: Annotated[int, Strict(), Field(ge=1)] = 5
+    strategy: Literal["starts", "screen"] = "screen"
+    screen_fraction: Annotated[float, Strict(), AllowInfNan(False), Field(gt=0, lt=1)] = 0.25
+    screen_sampler: Literal["sobol", "uniform"] = "sobol"
+
+    @model_validator(mode="after")
+    def _check(self) -> OptimizerConfig:
+        self.settings().check_budget(self.starts)
+        return self
+
+    def settings(self) -> TunerSettings:
+        return TunerSettings(optimizer=self.name, learning_rate=self.learning_rate, clip_norm=self.clip_norm,
+                             max_consecutive_errors=self.max_consecutive_errors, iters=self.iters,
+                             patience=self.patience, min_delta=self.min_delta, strategy=self.strategy,
+                             screen_fraction=self.screen_fraction, screen_sampler=self.screen_sampler)
 
 
 class EvalConfig(_Model):
@@ -215,10 +233,7 @@ class TuneConfig(_Model):
             combine_beta=o.combine_beta, reduce=o.reduce, reduce_beta=o.reduce_beta, fail_penalty=o.fail_penalty)
 
     def settings(self) -> TunerSettings:
-        o = self.optimizer
-        return TunerSettings(optimizer=o.name, learning_rate=o.learning_rate, clip_norm=o.clip_norm,
-                             max_consecutive_errors=o.max_consecutive_errors, iters=o.iters, patience=o.patience,
-                             min_delta=o.min_delta)
+        return self.optimizer.settings()
 
     def nominal_plant(self):
         from uavland_jax.plant import Plant

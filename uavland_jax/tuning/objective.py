@@ -17,12 +17,15 @@ through the integral states) with a **fixed, time-based schedule**: set-point j 
 | `peak_acc`    | smooth max_t |a_EE| = logsumexp(beta x) / beta [m/s^2]             | peak_acc             |
 | `peak_dtau`   | smooth max_t |d_tau_att| [N m] (same smooth max, beta / 0.1 N m)   | peak_dtau            |
 | `peak_tilt`   | smooth max_t tilt [deg]                                            | peak_tilt            |
+| `path_dev`    | smooth max_t dist(r_track, [r_d,j-1, r_d,j]) [m] (beta / 1 cm)     | max_path_dev         |
 
 T is the soft time spent outside the 1 cm ball of the active set-point: for a response that
 enters the ball and stays, it is the time to reach it, i.e. the event-based completion time
 summed over segments; and the event rollout's MSEs are means over that same window, so dividing
 the integrated errors by T mirrors them (the time-based tail inside the ball adds < tol^2 per s).
-The logsumexp smooth max is an upper bound, within log(N) / beta of the true max.
+The logsumexp smooth max is an upper bound, within log(N) / beta of the true max. `path_dev`
+measures, as `rollout` does, the distance from the straight segment between the previous
+set-point (the start point for the first) and the active one (Fig. 6's d1, d2).
 
 A run whose tilt passes `max_tilt_deg` or whose state stops being finite is frozen there, as in
 `rollout` (a diverging design keeps a finite, large objective: its error stays large for the
@@ -46,8 +49,11 @@ from uavland_jax.plant import Plant
 from uavland_jax.scenario import Scenario
 from uavland_jax.tuning.parametrize import Parametrization
 
-METRICS = ("t_settle", "mse_pos", "mse_att", "effort", "peak_acc", "peak_dtau", "peak_tilt")
+METRICS = ("t_settle", "mse_pos", "mse_att", "effort", "peak_acc", "peak_dtau", "peak_tilt", "path_dev")
 _DTAU_UNIT = 0.1  # N m; makes |d_tau_att| comparable with |a_EE| in m/s^2 in `effort`
+# m; the smooth max of the path deviation is taken per cm, so that beta = 20 resolves it to
+# log(N) / beta = 0.4 cm at worst (N = 2400 steps; a peaked signal is resolved much better)
+_PATH_UNIT = 0.01
 
 
 class SmoothMetrics(NamedTuple):
@@ -60,6 +66,7 @@ class SmoothMetrics(NamedTuple):
     peak_acc: jax.Array  # m/s^2
     peak_dtau: jax.Array  # N m
     peak_tilt: jax.Array  # deg
+    path_dev: jax.Array  # m
     failed: jax.Array  # bool, diverged or non-finite within the horizon
 
 
@@ -76,6 +83,11 @@ class Schedule:
       max_tilt_deg: [deg] tilt beyond which the run is frozen as diverged.
       max_error: [m] tracked-point distance from the active set-point beyond which it is frozen
         as diverged (as `rollout.Sim.max_error`).
+      max_rate, max_speed: [rad/s], [m/s] body rate |w| and pivot speed |v| beyond which it is
+        frozen as diverged. Not in `rollout`: they bound the state every step starts from, so that
+        a step cannot overflow (a spinning UAV's tilt can stay below `max_tilt_deg` while |w|
+        grows without bound), which keeps the gradient of a diverging design finite. The paper's
+        designs stay below ~3 rad/s and ~0.5 m/s.
       remat: checkpoint each segment's scan (memory O(S + steps per segment) instead of O(steps)).
     """
 
@@ -85,10 +97,21 @@ class Schedule:
     beta: float = 20.0
     max_tilt_deg: float = 75.0
     max_error: float = 5.0
+    max_rate: float = 100.0
+    max_speed: float = 20.0
     remat: bool = True
 
     def steps_per_segment(self) -> int:
         return int(round(self.segment_time / self.dt))
+
+
+def _path_distance(p: jax.Array, a: jax.Array, b: jax.Array) -> jax.Array:
+    """Distance [m] of p from the segment [a, b] (as `rollout._segment_distance`), with a 1e-6 m floor
+    under the square root: the run starts on the segment, where the norm's gradient is 0 / 0."""
+    ab = b - a
+    s = jnp.clip(jnp.dot(p - a, ab) / jnp.maximum(jnp.dot(ab, ab), 1e-30), 0.0, 1.0)
+    d = p - (a + s * ab)
+    return jnp.sqrt(jnp.dot(d, d) + 1e-12)
 
 
 def smooth_rollout(plant: Plant, K: dict[str, jax.Array], scenario: Scenario, controller: str,
@@ -122,15 +145,26 @@ def smooth_rollout(plant: Plant, K: dict[str, jax.Array], scenario: Scenario, co
     w = schedule.settle_width
     beta = schedule.beta
 
-    def one_step(carry, r_d):
-        x, ir, ie, failed, acc = carry
+    def one_step(carry, seg):
+        r_start, r_d = seg
+        x_frozen, ir_frozen, ie_frozen, failed, acc = carry
+        # After a failure the step is taken from the start state instead of the frozen one and its
+        # result is thrown away: a frozen, diverged state can overflow in the step, and even a
+        # discarded overflow poisons the adjoint (jnp.where's cotangent 0 * inf = NaN), which made
+        # the gradient of every diverging design non-finite.
+        x, ir, ie = jax.tree.map(lambda a, b: jnp.where(failed, b, a), (x_frozen, ir_frozen, ie_frozen),
+                                 (x0, jnp.zeros(3), jnp.zeros(3)))
         r, r_dot = tracked(x)
         fb = Feedback(r_dot=r_dot, r_rel=r - track0, w=x.w, euler=hinge.euler_zyx(x.q), int_r=ir, int_euler=ie)
         cmd = control(K, controller, fb)
         u = hinge.HingeInput(a=cmd.a_EE, dtau=cmd.d_tau_att)
 
         def f(s):
-            xs, _, _ = s
+            # RK4 stages on the unit quaternion: the same RK4 of the same ODE (f agrees on the unit
+            # sphere, where the exact flow stays), but an unnormalised stage quaternion of a fast-
+            # spinning, diverging UAV makes hinge.euler_zyx's arcsin(clip(s)) see |s| > 1, whose
+            # gradient is inf * 0 = NaN, and that NaN reached the adjoint even from a discarded step
+            xs = hinge.normalize(s[0])
             return hinge.dynamics(plant, xs, u), r_d - tracked(xs)[0], -hinge.euler_zyx(xs.q)
 
         x1, ir1, ie1 = hinge.rk4(f, (x, ir, ie), dt)
@@ -139,9 +173,11 @@ def smooth_rollout(plant: Plant, K: dict[str, jax.Array], scenario: Scenario, co
         finite = jnp.all(jnp.stack([jnp.all(jnp.isfinite(a)) for a in jax.tree.leaves((x1, ir1, ie1))]))
         r_new, _ = tracked(x1)
         far = ~(jnp.sum((r_new - r_d) ** 2) < schedule.max_error**2)
-        failed1 = failed | ~finite | (tilt > max_tilt) | far
+        fast = ~((jnp.sum(x1.w**2) < schedule.max_rate**2) & (jnp.sum(x1.v**2) < schedule.max_speed**2))
+        failed1 = failed | ~finite | (tilt > max_tilt) | far | fast
         # freeze after a failure; the where on the inputs of later steps keeps NaNs out of the adjoint
-        x1, ir1, ie1 = jax.tree.map(lambda a, b: jnp.where(failed1, b, a), (x1, ir1, ie1), (x, ir, ie))
+        x1, ir1, ie1 = jax.tree.map(lambda a, b: jnp.where(failed1, b, a), (x1, ir1, ie1),
+                                    (x_frozen, ir_frozen, ie_frozen))
         r1, _ = tracked(x1)
         e2 = jnp.sum((r1 - r_d) ** 2)
         e = jnp.sqrt(e2 + 1e-12)
@@ -150,7 +186,7 @@ def smooth_rollout(plant: Plant, K: dict[str, jax.Array], scenario: Scenario, co
         tilt1 = 2.0 * jnp.arcsin(jnp.minimum(jnp.sqrt(x1.q[1] ** 2 + x1.q[2] ** 2 + 1e-12), 1.0))
         a_n = jnp.sqrt(jnp.sum(cmd.a_EE**2) + 1e-12)
         tau_n = jnp.sqrt(jnp.sum(cmd.d_tau_att**2) + 1e-12)
-        s_e2, s_att, s_out, s_eff, m_acc, m_tau, m_tilt = acc
+        s_e2, s_att, s_out, s_eff, m_acc, m_tau, m_tilt, m_path = acc
         # after a failure the frozen state's errors keep counting (the run never settles) but its
         # commands do not: they are what the frozen gains would command, not what was flown
         live = ~failed
@@ -162,23 +198,25 @@ def smooth_rollout(plant: Plant, K: dict[str, jax.Array], scenario: Scenario, co
             jnp.where(live, jnp.logaddexp(m_acc, beta * a_n), m_acc),
             jnp.where(live, jnp.logaddexp(m_tau, beta * tau_n / _DTAU_UNIT), m_tau),
             jnp.logaddexp(m_tilt, beta * tilt1 * deg),
+            jnp.logaddexp(m_path, beta * _path_distance(r1, r_start, r_d) / _PATH_UNIT),
         )
         return (x1, ir1, ie1, failed1, acc1), None
 
     n = schedule.steps_per_segment()
 
-    def segment(carry, r_d):
-        carry, _ = jax.lax.scan(lambda c, _: one_step(c, r_d), carry, None, length=n)
+    def segment(carry, seg):
+        carry, _ = jax.lax.scan(lambda c, _: one_step(c, seg), carry, None, length=n)
         return carry, None
 
     if schedule.remat:
         segment = jax.checkpoint(segment)
     zero = jnp.zeros(())
     low = jnp.asarray(-1e30)  # logaddexp's start; -inf would make its gradient inf - inf = NaN
-    acc0 = (zero, zero, zero, zero, low, low, low)
+    acc0 = (zero, zero, zero, zero, low, low, low, low)
     carry0 = (x0, jnp.zeros(3), jnp.zeros(3), jnp.asarray(False), acc0)
-    (_, _, _, failed, acc), _ = jax.lax.scan(segment, carry0, targets)
-    s_e2, s_att, s_out, s_eff, m_acc, m_tau, m_tilt = acc
+    starts = jnp.concatenate([track0[None], targets[:-1]], axis=0)  # segment start points, as `rollout`
+    (_, _, _, failed, acc), _ = jax.lax.scan(segment, carry0, (starts, targets))
+    s_e2, s_att, s_out, s_eff, m_acc, m_tau, m_tilt, m_path = acc
     horizon = n * dt * targets.shape[0]
     T = jnp.maximum(s_out, dt)
     return SmoothMetrics(
@@ -189,13 +227,21 @@ def smooth_rollout(plant: Plant, K: dict[str, jax.Array], scenario: Scenario, co
         peak_acc=m_acc / beta,
         peak_dtau=m_tau / beta * _DTAU_UNIT,
         peak_tilt=m_tilt / beta,
+        path_dev=m_path / beta * _PATH_UNIT,
         failed=failed,
     )
 
 
 @dataclasses.dataclass(frozen=True)
 class Weights:
-    """Weight of each metric in the objective (static); 0 leaves it out."""
+    """Weight of each metric in the objective (static); 0 leaves it out.
+
+    `path_dev` is on by default, at the weight of the paper's metrics: without it a tuned design
+    trades path deviation for time (faster x than z motion bends the path; measured: 8-9 cm
+    against the paper poles' 1-4 cm with the weight 0), and the paper counts the deviation against
+    a controller (up to 8 cm for decoupling). Its default scale is 4 cm, the largest of the paper
+    poles' own values at the hinge level, so one unit of objective is one paper-size deviation.
+    """
 
     t_settle: float = 1.0
     mse_pos: float = 1.0
@@ -204,6 +250,7 @@ class Weights:
     peak_acc: float = 0.0
     peak_dtau: float = 0.0
     peak_tilt: float = 0.0
+    path_dev: float = 1.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -217,6 +264,7 @@ class Scales:
     peak_acc: float = 5.0  # m/s^2
     peak_dtau: float = 0.1  # N m
     peak_tilt: float = 10.0  # deg
+    path_dev: float = 0.04  # m
 
 
 @dataclasses.dataclass(frozen=True)
