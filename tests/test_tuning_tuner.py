@@ -86,8 +86,10 @@ dt = 0.01
 settle_width = 0.005
 [optimizer]
 learning_rate = 0.2
-iters = 6
+iters = 8
 starts = 2
+strategy = "screen"
+screen_fraction = 0.25      # 4 screened points of the 2 x 8 budget; 6 iterations refine
 [eval]
 dt = 0.01
 timeout = 2.0
@@ -95,7 +97,7 @@ timeout = 2.0
 
 
 def test_cli_tune_decreases_the_objective(tmp_path):
-    """Model-free (the cheapest gradient to compile), the paper's poles and one random start."""
+    """Model-free (the cheapest gradient to compile), the paper's poles and the best screened point."""
     cfg = tmp_path / "tiny.toml"
     cfg.write_text(TINY)
     out = tmp_path / "out"
@@ -110,6 +112,8 @@ def test_cli_tune_decreases_the_objective(tmp_path):
         assert g["best_value"].iloc[-1] < g["value"].iloc[0], f"start {r} did not decrease"
     summary = json.loads((out / "tuned.json").read_text())
     assert summary["objective_tuned"] < summary["objective_paper"]
+    assert summary["screen_evals"] == 4 and summary["evals"] <= 2 * 8
+    assert summary["objective_tuned"] <= summary["objective_best_screened"]
     assert set(summary["tuned_poles"]) == {"x", "y", "z"}
     ev = pd.read_parquet(out / "evaluation.parquet")
     assert list(ev["poles"]) == ["paper", "tuned"]

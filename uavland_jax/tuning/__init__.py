@@ -1,8 +1,9 @@
 """Gradient-based pole tuning: parametrisation, differentiable objective, optax tuner, study, config.
 
 Modules: `parametrize` (valid-by-construction poles), `objective` (smooth time-scheduled rollout
-metrics), `tuner` (init/update pair, many starts), `study` (tune, random search, fresh
-re-evaluation, files), `config` (validated TOML).
+metrics), `tuner` (init/update pair, many starts, `TunerSettings`), `screen` (screen-then-refine:
+the screen's points and the starts it picks), `study` (tune, random search, fresh re-evaluation,
+files), `config` (validated TOML).
 """
 
 from uavland_jax.tuning.config import ConfigError, TuneConfig, load_config, parse_config
@@ -20,6 +21,7 @@ from uavland_jax.tuning.objective import (
     smooth_rollout,
 )
 from uavland_jax.tuning.parametrize import PAPER_LAYOUT, Bounds, Parametrization, flatten, unflatten
+from uavland_jax.tuning.screen import SAMPLERS, best_indices, screen_points
 from uavland_jax.tuning.study import (
     SearchResult,
     TuneResult,
@@ -32,12 +34,13 @@ from uavland_jax.tuning.study import (
     tune,
     tune_config,
 )
-from uavland_jax.tuning.tuner import IterLog, Tuner, TunerSettings, TunerState, make_tuner, run
+from uavland_jax.tuning.tuner import STRATEGIES, IterLog, Tuner, TunerSettings, TunerState, make_tuner, run
 
 __all__ = [
-    "METRICS", "PAPER_LAYOUT", "Bounds", "ConfigError", "Evaluation", "IterLog", "Parametrization", "Problem",
-    "Scales", "Schedule", "SearchResult", "SmoothMetrics", "TuneConfig", "TuneResult", "Tuner", "TunerSettings",
-    "TunerState", "Weights", "all_poles", "evaluate", "evaluate_hinge", "evaluate_mjx", "flatten",
-    "format_evaluation", "load_config", "make_tuner", "objective_fn", "parse_config", "plot_convergence",
-    "random_search", "run", "sample_plants", "smooth_rollout", "tune", "tune_config", "unflatten",
+    "METRICS", "PAPER_LAYOUT", "SAMPLERS", "STRATEGIES", "Bounds", "ConfigError", "Evaluation", "IterLog",
+    "Parametrization", "Problem", "Scales", "Schedule", "SearchResult", "SmoothMetrics", "TuneConfig", "TuneResult",
+    "Tuner", "TunerSettings", "TunerState", "Weights", "all_poles", "best_indices", "evaluate", "evaluate_hinge",
+    "evaluate_mjx", "flatten", "format_evaluation", "load_config", "make_tuner", "objective_fn", "parse_config",
+    "plot_convergence", "random_search", "run", "sample_plants", "screen_points", "smooth_rollout", "tune",
+    "tune_config", "unflatten",
 ]

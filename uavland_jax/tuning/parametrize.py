@@ -247,6 +247,12 @@ class Parametrization:
             out[ax] = jnp.log(s) - jnp.log1p(-s)
         return out
 
+    def from_unit(self, u: jax.Array) -> dict[str, jax.Array]:
+        """theta of points u in [0, 1)^size (..., size), in `flatten` order: each coordinate is the
+        point's relative position in its bound's range (as `sample`, which draws u uniform)."""
+        s = jnp.clip(jnp.asarray(u, jnp.float64), 1e-6, 1 - 1e-6)
+        return unflatten(self, jnp.log(s) - jnp.log1p(-s))
+
     def paper_theta(self) -> dict[str, jax.Array]:
         """theta of the paper's poles (clipped into the bounds where they lie outside)."""
         return self.theta({ax: jnp.asarray(p, jnp.complex128) for ax, p in PAPER_POLES[self.controller].items()})

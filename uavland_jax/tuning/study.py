@@ -10,6 +10,7 @@ a `TuneConfig` and writes `tuned.json`, `history.parquet`, `evaluation.{md,parqu
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import json
 import math
@@ -26,8 +27,9 @@ from uavland_jax.controllers import PAPER_POLES, design
 from uavland_jax.plant import Plant
 from uavland_jax.rollout import STATUS_NAMES, Sim, rollout
 from uavland_jax.scenario import Scenario
-from uavland_jax.tuning.objective import METRICS, Problem, evaluate, objective_fn, sample_plants
+from uavland_jax.tuning.objective import METRICS, Problem, evaluate, sample_plants
 from uavland_jax.tuning.parametrize import Parametrization
+from uavland_jax.tuning.screen import best_indices, screen_points
 from uavland_jax.tuning.tuner import IterLog, TunerSettings, make_tuner, run
 
 
@@ -35,13 +37,17 @@ class TuneResult(NamedTuple):
     """Outcome of `tune`.
 
     Attributes:
-      theta: best parameters over all starts and iterations (one point).
+      theta: best parameters over the screen and all starts and iterations (one point).
       poles: axis -> complex poles of that point (all axes of the controller).
-      value: its objective. start: which start found it.
+      value: its objective. start: which start found it (-1: a screened point no start improved).
       history: DataFrame, one row per (iteration, start): iter, start, value, best_value,
         grad_norm, step_norm, finite, evals, done and the smooth metrics of the nominal plant.
-      evals: objective evaluations spent (line searches included). wall_s: [s] tuning time
-        (compilation included); compile_s: [s] time of the first iteration.
+      evals: objective evaluations spent, the screen's and line searches included.
+      wall_s: [s] tuning time (screen and compilation included); compile_s: [s] the part of it
+        that compiled (the first Adam iteration and the screen's first chunk, less a warm chunk);
+        warm_s: [s] wall_s less compile_s.
+      screen_values: (n,) objective of each screened point (empty for strategy "starts").
+      screen_theta: the screened points, leading axis n (None for strategy "starts").
     """
 
     theta: dict[str, jax.Array]
@@ -52,6 +58,9 @@ class TuneResult(NamedTuple):
     evals: int
     wall_s: float
     compile_s: float
+    warm_s: float = math.nan
+    screen_values: np.ndarray = np.zeros(0)
+    screen_theta: dict[str, jax.Array] | None = None
 
 
 def all_poles(param: Parametrization, theta: dict[str, jax.Array]) -> dict[str, jax.Array]:
@@ -99,40 +108,84 @@ def tune(problem: Problem, design_plant: Plant, flown: Plant, scenario: Scenario
          callback: Any = None) -> TuneResult:
     """Tune the poles of `problem.param` from `starts` starts at once (vmapped).
 
+    With `settings.strategy == "screen"` (screen-then-refine, `tuning.screen`): screen
+    `settings.screen_size(starts)` points of the pole box (forward rollouts, counted in `evals`),
+    start from the paper's poles (with `include_paper`) and the best screened points, and run
+    `settings.refine_iters(starts)` iterations; the result is the best of both phases, so it is
+    never worse than the best screened point. With "starts": the paper's poles and random draws,
+    `settings.iters` iterations.
+
     Args:
       problem: the objective (`objective.Problem`).
       design_plant: plant the gains are designed on (scalar fields).
       flown: plants flown, fields (P,) (P = 1: nominal tuning).
       scenario: one `Scenario`.
-      settings: optimiser and stopping settings.
+      settings: optimiser, stopping and start strategy settings.
       starts: number of starts R; start 0 is the paper's poles when `include_paper`.
-      key: PRNG key of the random starts (default key 0).
+      key: PRNG key of the screen or the random starts (default key 0); the result is a
+        deterministic function of it.
       callback: callback(i, IterLog) after each iteration.
 
     Returns:
       `TuneResult`.
     """
+    settings.check_budget(starts)
     key = jax.random.PRNGKey(0) if key is None else key
-    fun = objective_fn(problem, design_plant, flown, scenario)
-    tuner = make_tuner(fun, settings)
-    theta0 = start_points(problem.param, starts, key, include_paper)
     t0 = time.perf_counter()
+    screen_values, screen_theta, screen_compile = np.zeros(0), None, 0.0
+    iters = settings.iters
+    if settings.strategy == "screen":
+        screen_theta = screen_points(problem.param, settings.screen_size(starts), key, settings.screen_sampler)
+        chunk_s: list[float] = []
+        screen_values = value_batch(problem, design_plant, flown, scenario, screen_theta, timings=chunk_s)
+        screen_compile = chunk_s[0] - (float(np.mean(chunk_s[1:])) if len(chunk_s) > 1 else 0.0)
+        take = best_indices(screen_values, starts - 1 if include_paper else starts)
+        theta0 = jax.tree.map(lambda a: a[take], screen_theta)
+        if include_paper:
+            paper = problem.param.paper_theta()
+            theta0 = {ax: jnp.concatenate([paper[ax][None], v]) for ax, v in theta0.items()}
+        iters = settings.refine_iters(starts)
+        settings = dataclasses.replace(settings, iters=iters)
+    else:
+        theta0 = start_points(problem.param, starts, key, include_paper)
+    t1 = time.perf_counter()
     first: list[float] = []
 
     def cb(i, log):
         if i == 0:
-            first.append(time.perf_counter() - t0)
+            first.append(time.perf_counter() - t1)
         if callback is not None:
             callback(i, log)
 
-    state, logs = run(tuner, theta0, settings.iters, cb)
+    state, logs = run(_tuner(problem, settings), theta0, iters, cb, (design_plant, flown, scenario))
     wall = time.perf_counter() - t0
+    n_iter = len(logs)
+    # the first iteration compiles; what it would have cost warm is the mean of the others
+    warm_iter = (time.perf_counter() - t1 - first[0]) / (n_iter - 1) if n_iter > 1 else 0.0
+    compile_s = screen_compile + (first[0] - warm_iter if first else 0.0)
     best = np.asarray(state.best_value)
-    r = int(np.nanargmin(np.where(np.isfinite(best), best, np.inf)))
-    theta = jax.tree.map(lambda a: a[r], state.best_theta)
-    return TuneResult(theta=theta, poles=all_poles(problem.param, theta), value=float(best[r]), start=r,
-                      history=history_frame(logs, problem.param), evals=int(np.sum(np.asarray(state.evals))),
-                      wall_s=wall, compile_s=first[0] if first else math.nan)
+    r = int(np.argmin(np.where(np.isfinite(best), best, np.inf)))
+    theta, value = jax.tree.map(lambda a: a[r], state.best_theta), float(best[r])
+    if screen_values.size:
+        i = int(best_indices(screen_values, 1)[0])
+        if np.isfinite(screen_values[i]) and not screen_values[i] >= value:  # by construction, never worse
+            theta, value, r = jax.tree.map(lambda a: a[i], screen_theta), float(screen_values[i]), -1
+    evals = int(np.sum(np.asarray(state.evals))) + int(screen_values.size)
+    return TuneResult(theta=theta, poles=all_poles(problem.param, theta), value=value, start=r,
+                      history=history_frame(logs, problem.param), evals=evals, wall_s=wall, compile_s=compile_s,
+                      warm_s=wall - compile_s, screen_values=screen_values, screen_theta=screen_theta)
+
+
+@functools.cache
+def _tuner(problem: Problem, settings: TunerSettings):
+    """One tuner per (problem, settings), the data passed as args: repeated `tune` calls reuse its
+    compiled update (`tuner.run`)."""
+
+    def fun(theta, design_plant, flown, scenario):
+        ev = evaluate(problem, theta, design_plant, flown, scenario)
+        return ev.value, ev
+
+    return make_tuner(fun, settings)
 
 
 @functools.cache
@@ -143,17 +196,22 @@ def _values_fn(problem: Problem):
 
 
 def value_batch(problem: Problem, design_plant: Plant, flown: Plant, scenario: Scenario, theta: dict,
-                chunk: int = 16) -> np.ndarray:
-    """Objective values of many theta (leading axis N), forward only, in vmapped chunks of `chunk`."""
+                chunk: int = 16, timings: list[float] | None = None) -> np.ndarray:
+    """Objective values of many theta (leading axis N), forward only, in vmapped chunks of `chunk`.
+
+    `timings`, if given, receives each chunk's wall time [s] (the first one compiles)."""
     fn = _values_fn(problem)
     n = next(iter(theta.values())).shape[0]
     out = []
     for i in range(0, n, chunk):
+        t0 = time.perf_counter()
         part = {ax: a[i:i + chunk] for ax, a in theta.items()}
         size = next(iter(part.values())).shape[0]
         if size < chunk:  # pad so that every chunk has one shape (one compilation)
             part = {ax: jnp.concatenate([a, jnp.repeat(a[-1:], chunk - size, 0)]) for ax, a in part.items()}
         out.append(np.asarray(fn(part, design_plant, flown, scenario))[:size])
+        if timings is not None:
+            timings.append(time.perf_counter() - t0)
     return np.concatenate(out)
 
 
@@ -168,11 +226,13 @@ class SearchResult(NamedTuple):
 
 
 def random_search(problem: Problem, design_plant: Plant, flown: Plant, scenario: Scenario, n: int,
-                  key: jax.Array, chunk: int = 16) -> SearchResult:
-    """The baseline: n poles uniform in the parametrisation's box, the best by the same objective."""
+                  key: jax.Array, chunk: int = 16, timings: list[float] | None = None) -> SearchResult:
+    """The baseline: n poles uniform in the parametrisation's box, the best by the same objective.
+
+    `timings`, if given, receives each chunk's wall time [s] (`value_batch`)."""
     t0 = time.perf_counter()
     theta = problem.param.sample(key, (n,))
-    values = value_batch(problem, design_plant, flown, scenario, theta, chunk)
+    values = value_batch(problem, design_plant, flown, scenario, theta, chunk, timings)
     i = int(np.argmin(np.where(np.isfinite(values), values, np.inf)))
     best = jax.tree.map(lambda a: a[i], theta)
     return SearchResult(theta=best, poles=all_poles(problem.param, best), value=float(values[i]), values=values,
@@ -222,8 +282,10 @@ def poles_json(poles: dict) -> dict[str, list[list[float]]]:
     return {ax: [[float(np.real(z)), float(np.imag(z))] for z in np.asarray(p)] for ax, p in poles.items()}
 
 
-def plot_convergence(history: pd.DataFrame, ax: Any = None, paper_value: float | None = None) -> Any:
-    """Objective per iteration for every start (thin) and the best so far over all starts (thick)."""
+def plot_convergence(history: pd.DataFrame, ax: Any = None, paper_value: float | None = None,
+                     screen_value: float | None = None) -> Any:
+    """Objective per iteration for every start (thin), the best so far over all starts (thick), and
+    the paper poles' and the best screened point's values (dashed) where given."""
     import matplotlib.pyplot as plt
 
     if ax is None:
@@ -234,6 +296,8 @@ def plot_convergence(history: pd.DataFrame, ax: Any = None, paper_value: float |
     ax.plot(best.index, best.to_numpy(), "k-", lw=2, label="best so far")
     if paper_value is not None and np.isfinite(paper_value):
         ax.axhline(paper_value, color="r", ls="--", lw=1, label="paper poles")
+    if screen_value is not None and np.isfinite(screen_value):
+        ax.axhline(screen_value, color="b", ls=":", lw=1, label="best screened")
     ax.set_yscale("log")
     ax.set_xlabel("iteration")
     ax.set_ylabel("objective")
@@ -324,13 +388,16 @@ def tune_config(cfg: Any, out: str, log: Any = print) -> pd.DataFrame:
         "tuned_K": {ax: np.asarray(K).tolist() for ax, K in d.K.items()}, "tuned_design_ok": bool(np.asarray(d.ok)),
         "objective_tuned": res.value, "objective_paper": paper_value, "best_start": res.start,
         "evals": res.evals, "wall_s": res.wall_s, "compile_s": res.compile_s,
+        "strategy": cfg.optimizer.strategy, "screen_evals": int(res.screen_values.size),
+        "objective_best_screened": float(np.min(res.screen_values)) if res.screen_values.size else None,
         "iterations": int(res.history["iter"].max()) + 1, "device": jax.devices()[0].device_kind,
         "config": cfg.model_dump(mode="json"),
     }
     with open(os.path.join(out, "tuned.json"), "w") as f:
         json.dump(summary, f, indent=2)
     stored = pd.read_parquet(os.path.join(out, "history.parquet"))
-    ax = plot_convergence(stored, paper_value=paper_value)
+    ax = plot_convergence(stored, paper_value=paper_value,
+                          screen_value=float(np.min(res.screen_values)) if res.screen_values.size else None)
     ax.set_title(f"{cfg.name}: {cfg.controller} ({cfg.model} model)")
     ax.figure.tight_layout()
     ax.figure.savefig(os.path.join(out, "convergence.png"), dpi=110)
