@@ -1,10 +1,13 @@
 """Tuned poles vs the paper's poles vs the best of a random search with the same number of rollouts.
 
 For each controller (and the model its gains are designed on) this tunes the poles with
-`uavland_jax.tuning.tune` (Adam, `--starts` starts vmapped, `--iters` iterations; start 0 is the
-paper's poles), runs a random search over the same pole box with as many objective evaluations
-as the tuner used (one evaluation = one rollout; the tuner's also has its adjoint, so a second
-random search with the tuner's *wall time* is reported too), and re-evaluates the paper's, the
+`uavland_jax.tuning.tune` (Adam, `--starts` starts vmapped, a budget of `--starts` x `--iters`
+rollouts; with `--strategy screen` a fraction `--screen-fraction` of it screens the pole box and
+the starts are the paper's poles and the best screened points, else start 0 is the paper's poles
+and the others are random), runs a random search over the same pole box with as many objective
+evaluations as the tuner used, the screen's included (one evaluation = one rollout; the tuner's
+refinement also has its adjoint, so a second random search with the tuner's *wall time*,
+compilation excluded on both sides, is reported too), and re-evaluates the paper's, the
 tuned and the random-search poles in a fresh event-based rollout of the Section IV experiment at
 1 kHz (`rollout.rollout`: the paper's completion time, position and orientation MSE), and with
 `--mjx-t-max` the paper's and the tuned poles on the full arm system (`arm.run_paper_mjx`).
@@ -53,14 +56,15 @@ CASES = {  # name: (controller, model, parametrisation keywords)
 
 def paper_scales(problem: Problem, plant, flown, scenario, args: argparse.Namespace) -> Scales:
     """Scales = the paper poles' own smooth metrics (peak_acc times `--acc-allowance`), so that the
-    objective reads "ratio to the paper". A metric the paper's design makes (near) zero, or a design
-    that fails, keeps the fixed scale (a ratio to ~0 would be meaningless)."""
+    objective reads "ratio to the paper" (path_dev too: no worse than the paper's path). A metric the
+    paper's design makes (near) zero, or a design that fails, keeps the fixed scale (a ratio to ~0
+    would be meaningless)."""
     m = evaluate(problem, problem.param.paper_theta(), plant, flown, scenario).metrics
     if bool(np.asarray(m.failed)[0]):
         return Scales()
     fixed = Scales()
     values = {}
-    for k in ("t_settle", "mse_pos", "mse_att", "peak_acc"):
+    for k in ("t_settle", "mse_pos", "mse_att", "peak_acc", "path_dev"):
         v = float(np.asarray(getattr(m, k))[0]) * (args.acc_allowance if k == "peak_acc" else 1.0)
         values[k] = v if v > 0.05 * getattr(fixed, k) else getattr(fixed, k)
     return dataclasses.replace(fixed, **values)
@@ -76,23 +80,24 @@ def run_case(name: str, args: argparse.Namespace) -> list[dict]:
     problem = Problem(
         param=param, model=model,
         schedule=Schedule(segment_time=args.horizon / S, dt=args.dt),
-        weights=Weights(t_settle=1.0, mse_pos=1.0, mse_att=1.0, peak_acc=args.peak_acc_weight),
+        weights=Weights(t_settle=1.0, mse_pos=1.0, mse_att=1.0, peak_acc=args.peak_acc_weight,
+                        path_dev=args.path_weight),
         scales=Scales(), combine=args.combine)
     if args.scales == "paper":
         problem = dataclasses.replace(problem, scales=paper_scales(problem, plant, flown, scenario, args))
-    settings = TunerSettings(learning_rate=args.lr, iters=args.iters, patience=args.patience)
+    settings = TunerSettings(learning_rate=args.lr, iters=args.iters, patience=args.patience, strategy=args.strategy,
+                             screen_fraction=args.screen_fraction, screen_sampler=args.screen_sampler)
     key = jax.random.PRNGKey(args.seed)
     k_tune, k_rs, k_rs2 = jax.random.split(key, 3)
 
     res = tune(problem, plant, flown, scenario, settings, args.starts, k_tune)
-    rs = random_search(problem, plant, flown, scenario, res.evals, k_rs)
+    chunk_s: list[float] = []
+    rs = random_search(problem, plant, flown, scenario, res.evals, k_rs, timings=chunk_s)
     # random search given the tuner's wall time, compilation excluded on both sides: the tuner's
-    # time after its first iteration (which compiles) against a warm random-search chunk
-    warm = random_search(problem, plant, flown, scenario, 16, k_rs2)
-    per_eval = warm.wall_s / 16
-    n_iter = int(res.history["iter"].max()) + 1
-    tuner_warm = (res.wall_s - res.compile_s) * n_iter / max(n_iter - 1, 1)
-    n_time = int(min(max(res.evals, tuner_warm / max(per_eval, 1e-9)), args.max_random))
+    # warm time (`TuneResult.warm_s`) against the median warm chunk of the search above (its first
+    # chunk may compile; the median, not one chunk, because the 2 CPU cores are shared)
+    per_eval = float(np.median(chunk_s[1:] if len(chunk_s) > 1 else chunk_s)) / 16
+    n_time = int(min(max(res.evals, res.warm_s / max(per_eval, 1e-9)), args.max_random))
     rs_time = random_search(problem, plant, flown, scenario, n_time, k_rs2) if n_time > res.evals else rs
     paper = param.paper_theta()
     paper_value = float(evaluate(problem, paper, plant, flown, scenario).value)
@@ -112,7 +117,11 @@ def run_case(name: str, args: argparse.Namespace) -> list[dict]:
         row["poles_json"] = poles_json(poles)
         rows.append(row)
     rows[1]["compile_s"] = res.compile_s
+    rows[1]["warm_s"] = res.warm_s
     rows[1]["iterations"] = int(res.history["iter"].max()) + 1
+    rows[1]["best_start"] = res.start
+    rows[1]["screen_evals"] = int(res.screen_values.size)
+    rows[1]["screen_best"] = float(np.min(res.screen_values)) if res.screen_values.size else math.nan
     for r in rows:
         r["level"] = "hinge"
     if args.mjx_t_max > 0:  # the full arm system (MJX), paper and tuned poles, one batch
@@ -137,10 +146,14 @@ def table(rows: list[dict], args: argparse.Namespace) -> str:
         f"# bench_tune: tuned vs paper vs random search ({dev.platform}: {dev.device_kind})",
         "",
         f"Objective: fixed schedule {args.horizon / 4:.2f} s per set-point, dt {args.dt} s; weights t_settle 1, "
-        f"mse_pos 1, mse_att 1, peak_acc {args.peak_acc_weight} over scales (fixed: 8 s, 0.02 m^2, 2 deg^2, 5 m/s^2), "
+        f"mse_pos 1, mse_att 1, peak_acc {args.peak_acc_weight}, path_dev {args.path_weight} over scales (fixed: "
+        f"8 s, 0.02 m^2, 2 deg^2, 5 m/s^2, 4 cm), "
         f"combine {args.combine}, scales {args.scales} (paper: the paper poles' own values, peak_acc x "
-        f"{args.acc_allowance}). Tuner: Adam lr {args.lr}, {args.starts} starts x <= {args.iters} iterations. "
-        f"Metrics: fresh event-based rollout at dt {args.eval_dt} s (1 cm switching), default scenario.",
+        f"{args.acc_allowance}). Tuner: Adam lr {args.lr}, {args.starts} starts, budget {args.starts} x "
+        f"{args.iters} rollouts, strategy {args.strategy}"
+        + (f" ({args.screen_fraction:g} of the budget on a {args.screen_sampler} screen, the rest refines the paper's "
+           "poles and the best screened points)" if args.strategy == "screen" else " (paper's poles + random starts)")
+        + f". Metrics: fresh event-based rollout at dt {args.eval_dt} s (1 cm switching), default scenario.",
         "",
         "| case | level | poles | objective | rollouts | wall [s] | status | time [s] | MSE pos [m^2] | "
         "MSE att [deg^2] | max path dev [cm] | peak r_ddot_EE [m/s^2] | peak tilt [deg] | poles |",
@@ -154,6 +167,17 @@ def table(rows: list[dict], args: argparse.Namespace) -> str:
             f"{fmt(r['mse_att'], '.3f')} | {fmt(100 * r['max_path_dev'], '.2f')} | {fmt(r['peak_acc'], '.2f')} | "
             f"{fmt(r['peak_tilt'], '.2f')} | "
             f"{r['pole_values']} |")
+    lines += ["", "Objective at equal cost (hinge level): tuned [best screened point] / random search with the same "
+              "rollouts / random search with the same warm wall time.", ""]
+    for r in rows:
+        if r["poles"] == "tuned" and r["level"] == "hinge":
+            rs = {q["poles"]: q for q in rows if q["case"] == r["case"] and q["level"] == "hinge"}
+            screen = f" [{r['screen_best']:.4g} of {r['screen_evals']}]" if r.get("screen_evals") else ""
+            lines.append(f"- {r['case']}: {r['objective']:.4g}{screen} in {r['rollouts']} rollouts, "
+                         f"{r['wall_s']:.1f} s ({r['warm_s']:.1f} s warm) / "
+                         f"{rs['random (same rollouts)']['objective']:.4g} / "
+                         f"{rs['random (same wall time)']['objective']:.4g} "
+                         f"({rs['random (same wall time)']['rollouts']} rollouts)")
     return "\n".join(lines) + "\n"
 
 
@@ -167,6 +191,10 @@ def main() -> None:
     ap.add_argument("--lr", type=float, default=0.1)
     ap.add_argument("--patience", type=int, default=20)
     ap.add_argument("--peak-acc-weight", type=float, default=1.0)
+    ap.add_argument("--path-weight", type=float, default=Weights().path_dev, help="weight of the smooth path deviation")
+    ap.add_argument("--strategy", choices=["starts", "screen"], default=TunerSettings().strategy)
+    ap.add_argument("--screen-fraction", type=float, default=TunerSettings().screen_fraction)
+    ap.add_argument("--screen-sampler", choices=["sobol", "uniform"], default=TunerSettings().screen_sampler)
     ap.add_argument("--combine", choices=["sum", "smooth_max"], default="smooth_max")
     ap.add_argument("--scales", choices=["paper", "fixed"], default="paper")
     ap.add_argument("--acc-allowance", type=float, default=2.0, help="peak_acc scale = this x the paper's")
