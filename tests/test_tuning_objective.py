@@ -63,17 +63,23 @@ def test_gradient_finite_and_pointing_back_where_the_design_diverges():
     """A diverging design keeps a finite objective and gradient (the frozen state is not stepped
     again, RK4 stages see unit quaternions, rate and speed bound the state), and a small step
     against the gradient lowers the objective: the gradient points back."""
-    par, vg, fwd = _problem("coupled", "paper")
     plant = Plant.ardrone()
+    flown, sc = jax.tree.map(lambda a: a[None], plant), Scenario.default(**SCENARIO)
+    par = Parametrization.create("coupled")
+    pr = Problem(param=par, model="paper", schedule=SCHEDULE, weights=WEIGHTS)
+
+    def f(v):
+        ev = evaluate(pr, unflatten(par, v), plant, flown, sc)
+        return ev.value, ev.metrics.failed[0]
+
+    vg = jax.jit(jax.value_and_grad(f, has_aux=True))
     for poles in (None, _DIVERGING):
         th = par.paper_theta() if poles is None else par.theta({ax: jnp.asarray(p, complex) for ax, p in poles.items()})
-        pr = Problem(param=par, model="paper", schedule=SCHEDULE, weights=WEIGHTS)
-        ev = evaluate(pr, th, plant, jax.tree.map(lambda a: a[None], plant), Scenario.default(**SCENARIO))
-        assert bool(ev.metrics.failed[0])
-        value, grad = vg(flatten(th))
+        (value, failed), grad = vg(flatten(th))
+        assert bool(failed)
         assert np.isfinite(value) and np.all(np.isfinite(grad)) and np.linalg.norm(grad) > 0
-        step = flatten(th) - 1e-3 * grad / np.linalg.norm(grad)
-        assert float(fwd(step[None])[0]) < float(value)
+        (lower, _), _ = vg(flatten(th) - 1e-3 * grad / np.linalg.norm(grad))
+        assert float(lower) < float(value)
 
 
 def test_smooth_path_deviation_bounds_the_rollouts():

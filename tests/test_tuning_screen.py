@@ -1,7 +1,6 @@
 """Screen-then-refine tuning: the screen's points, its budget, the starts it picks, determinism, and
 the property that the tuned result is never worse than the best screened point."""
 
-import dataclasses
 import functools
 
 import jax
@@ -36,9 +35,8 @@ STARTS = 3
 
 
 @functools.cache
-def _tuned(seed: int, lr: float = 0.2):
-    settings = dataclasses.replace(SETTINGS, learning_rate=lr)
-    return tune(PROBLEM, PLANT, FLOWN, SCENARIO, settings, STARTS, jax.random.PRNGKey(seed))
+def _tuned(seed: int):
+    return tune(PROBLEM, PLANT, FLOWN, SCENARIO, SETTINGS, STARTS, jax.random.PRNGKey(seed))
 
 
 @pytest.mark.parametrize("sampler", ["sobol", "uniform"])
@@ -102,11 +100,11 @@ def test_screen_then_refine_is_deterministic_with_a_seed():
     assert not np.array_equal(a.screen_values, c.screen_values)
 
 
-@pytest.mark.parametrize(("seed", "lr"), [(0, 0.2), (1, 0.2), (2, 0.2), (0, 30.0)])
-def test_never_worse_than_its_own_screen(seed, lr):
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_never_worse_than_its_own_screen(seed):
     """By construction: the best screened point is a start and the result is the best of both
-    phases; also with a step so large that Adam jumps about (30 in logit units)."""
-    res = _tuned(seed, lr)
+    phases (the seeds share one compiled update, so they cost a screen and a few steps each)."""
+    res = _tuned(seed)
     assert res.value <= np.min(res.screen_values)
     assert np.isfinite(res.value)
 

@@ -1,7 +1,8 @@
 """A tuning study end to end: starts -> tuner -> history -> fresh re-evaluation -> files.
 
-`tune` runs the tuner from the paper's poles and random starts at once and returns the best
-design; `random_search` is the baseline with the same number of objective evaluations;
+`tune` runs the tuner from the paper's poles and the best points of a screen of the pole box
+(or random starts, `TunerSettings.strategy`) at once and returns the best design;
+`random_search` is the baseline with the same number of objective evaluations;
 `evaluate_hinge` re-flies a pole set in a fresh event-based rollout of the Section IV experiment
 (`rollout.rollout`, 1 kHz, 1 cm switching: the paper's metrics); `tune_config` does all of it for
 a `TuneConfig` and writes `tuned.json`, `history.parquet`, `evaluation.{md,parquet}` and
