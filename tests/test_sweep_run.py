@@ -71,6 +71,19 @@ def test_chunked_equals_unchunked(reference, tmp_path):
     assert_same_results(a, frame(tmp_path / "res").drop(columns=[]))
 
 
+def test_several_writers_equal_one(reference, tmp_path, monkeypatch):
+    from uavland_jax.sweep.runner import writer_count
+
+    monkeypatch.setenv("UAVLAND_SWEEP_WRITERS", "3")
+    assert writer_count() == 3
+    manifest = run(parse(small(5)), tmp_path / "res", log=quiet, tty=False)  # 5 chunks, 3 writer threads
+    assert manifest["complete"] and done_chunks(tmp_path / "res") == set(range(5))
+    assert_same_results(frame(reference), frame(tmp_path / "res"))
+    monkeypatch.setenv("UAVLAND_SWEEP_WRITERS", "zero")
+    with pytest.raises(ConfigError, match="UAVLAND_SWEEP_WRITERS: expected a positive integer"):
+        writer_count()
+
+
 def test_rows_and_columns(reference):
     df = frame(reference)
     for col in ("design", "controller", "model", "level", "ok", "status", "m", "l", "k_theta", "f", "dm",

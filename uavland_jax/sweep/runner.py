@@ -29,7 +29,20 @@ from uavland_jax.sweep.sampling import DesignSpace
 
 # Test hook: seconds to sleep after each chunk, so that a test can kill a sweep mid-run.
 _THROTTLE_ENV = "UAVLAND_SWEEP_THROTTLE_S"
-_IN_FLIGHT = 2  # chunks computed ahead of the writer (bounds host memory)
+_IN_FLIGHT = 2  # chunks computed ahead of the writers, per writer (bounds host memory)
+_WRITERS_ENV = "UAVLAND_SWEEP_WRITERS"
+
+
+def writer_count() -> int:
+    """Threads that build and write chunk files: $UAVLAND_SWEEP_WRITERS, else half the host's
+    cores, 1 to 4 (parquet encoding and the arrow conversion release the GIL; on a GPU host the
+    writing, not the evaluation, bounds a linear sweep: reports/benchmarks.md)."""
+    env = os.environ.get(_WRITERS_ENV, "").strip()
+    if env:
+        if not env.isdigit() or int(env) < 1:
+            raise ConfigError(f"{_WRITERS_ENV}: expected a positive integer, found {env!r}")
+        return int(env)
+    return max(1, min(4, (os.cpu_count() or 2) // 2))
 
 
 def plan(config: SweepConfig, space: DesignSpace | None = None) -> dict[str, Any]:
@@ -224,11 +237,12 @@ def run(config: SweepConfig, out: str | Path, resume: bool = False, devices: lis
                 time.sleep(throttle)
 
         pending: list[Future] = []
-        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="uavland-writer") as pool:
+        writers = writer_count()
+        with ThreadPoolExecutor(max_workers=writers, thread_name_prefix="uavland-writer") as pool:
             for c in todo:
                 outs = {case: compiled(case, c * chunk) for case in compiled.cases}
                 pending.append(pool.submit(write, c, outs))
-                while len(pending) >= _IN_FLIGHT:
+                while len(pending) >= _IN_FLIGHT * writers:
                     pending.pop(0).result()
                 computed += 1
             for f in pending:
