@@ -210,3 +210,24 @@ def test_rotations_agree_with_mujoco_and_round_trip():
     # ZYX: R = Rz(psi) Ry(theta) Rx(phi), so a positive theta tilts body z towards +x, phi towards -y
     assert mujoco_rot(np.asarray(hinge.quat_from_euler(jnp.array([0.0, 0.1, 0.0]))))[0, 2] > 0
     assert mujoco_rot(np.asarray(hinge.quat_from_euler(jnp.array([0.1, 0.0, 0.0]))))[1, 2] < 0
+
+
+def test_euler_zyx_values_and_finite_gradient_at_and_beyond_gimbal_lock():
+    import jax
+    import jax.numpy as jnp
+
+    c = np.sqrt(0.5)
+    q_lock = jnp.array([c, 0.0, c, 0.0])  # theta = +90 deg exactly
+    np.testing.assert_allclose(hinge.euler_zyx(q_lock)[1], np.pi / 2, atol=1e-7)
+    q_off = 1.2 * q_lock  # off the unit sphere (an RK4 stage): sin(theta) = 1.44
+    np.testing.assert_allclose(hinge.euler_zyx(q_off)[1], np.pi / 2)
+    np.testing.assert_allclose(hinge.euler_zyx(-q_off * jnp.array([1, 1, -1, 1]))[1], -np.pi / 2)
+    for q in (q_lock, q_off):
+        g = jax.grad(lambda q: hinge.euler_zyx(q)[1])(q)
+        assert np.all(np.isfinite(np.asarray(g)))
+    q = jnp.array([0.9, 0.1, 0.2, 0.05])
+    q = q / jnp.linalg.norm(q)
+    g = jax.grad(lambda q: hinge.euler_zyx(q)[1])(q)  # inside: arcsin's own derivative
+    s = 2 * (q[0] * q[2] - q[3] * q[1])
+    np.testing.assert_allclose(g, np.array([2 * q[2], -2 * q[3], 2 * q[0], -2 * q[1]]) / np.sqrt(1 - s**2),
+                               rtol=1e-12)

@@ -123,11 +123,15 @@ def rotate_inverse(q: jax.Array, v: jax.Array) -> jax.Array:
 def euler_zyx(q: jax.Array) -> jax.Array:
     """Euler angles (phi, theta, psi) [rad] of R = Rz(psi) Ry(theta) Rx(phi), (..., 4) -> (..., 3).
 
-    theta is clipped to [-pi/2, pi/2] (gimbal lock there); psi and phi wrap at +-pi.
+    theta is clipped to [-pi/2, pi/2] (gimbal lock there); psi and phi wrap at +-pi. Where the
+    sine of theta reaches +-1 (or beyond, for a quaternion off the unit sphere) theta is +-pi/2 with
+    a zero gradient, not the NaN that arcsin's infinite slope times the clip's zero would give.
     """
     w, x, y, z = jnp.moveaxis(q, -1, 0)
     phi = jnp.arctan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
-    theta = jnp.arcsin(jnp.clip(2 * (w * y - z * x), -1.0, 1.0))
+    s = 2 * (w * y - z * x)
+    inside = jnp.abs(s) < 1.0
+    theta = jnp.where(inside, jnp.arcsin(jnp.where(inside, s, 0.0)), jnp.sign(s) * (jnp.pi / 2))
     psi = jnp.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
     return jnp.stack([phi, theta, psi], axis=-1)
 
