@@ -122,6 +122,17 @@ def run_case(name: str, args: argparse.Namespace) -> list[dict]:
     rows[1]["best_start"] = res.start
     rows[1]["screen_evals"] = int(res.screen_values.size)
     rows[1]["screen_best"] = float(np.min(res.screen_values)) if res.screen_values.size else math.nan
+    # cost to a target objective (issue 8): rollouts until 1 % better than the paper poles' objective
+    # (the tuner's start 0 is the paper's poles, so the paper's own value would be reached at once),
+    # and until the equal-wall-time random search's final best, were first reached; warm seconds pro
+    # rata of the rollouts
+    for key, target in (("paper", 0.99 * paper_value), ("random", float(rs_time.value))):
+        n_tuner = tuner_rollouts_to(res, target)
+        n_search = search_rollouts_to(rs_time.values, target)
+        rows[1][f"to_{key}_rollouts"] = n_tuner
+        rows[1][f"to_{key}_s"] = n_tuner * res.warm_s / max(res.evals, 1)
+        rows[3][f"to_{key}_rollouts"] = n_search
+        rows[3][f"to_{key}_s"] = n_search * per_eval
     for r in rows:
         r["level"] = "hinge"
     if args.mjx_t_max > 0:  # the full arm system (MJX), paper and tuned poles, one batch
@@ -134,6 +145,29 @@ def run_case(name: str, args: argparse.Namespace) -> list[dict]:
                          **{k: r[k] for k in ("status_name", "t_complete", "mse_pos", "mse_att", "max_path_dev",
                                               "peak_acc", "peak_tilt", "tau_peak")}})
     return rows
+
+
+def tuner_rollouts_to(res, target: float) -> float:
+    """Rollouts the tuner spent until an evaluated design first reached `target` (nan: never).
+
+    The screen's designs count in their sampling order, then each iteration costs one rollout per
+    start (`history`: the objective of every start's iterate)."""
+    n_screen = int(res.screen_values.size)
+    if n_screen:
+        hit = np.flatnonzero(np.asarray(res.screen_values) <= target)
+        if hit.size:
+            return float(hit[0] + 1)
+    h = res.history
+    per_iter = h.groupby("iter")["value"].min()
+    starts = int(h["start"].nunique())
+    hit = np.flatnonzero(per_iter.to_numpy() <= target)
+    return float(n_screen + (hit[0] + 1) * starts) if hit.size else math.nan
+
+
+def search_rollouts_to(values, target: float) -> float:
+    """Samples a random search drew until one first reached `target` (nan: never)."""
+    hit = np.flatnonzero(np.asarray(values) <= target)
+    return float(hit[0] + 1) if hit.size else math.nan
 
 
 def fmt(v, spec):
@@ -178,6 +212,16 @@ def table(rows: list[dict], args: argparse.Namespace) -> str:
                          f"{rs['random (same rollouts)']['objective']:.4g} / "
                          f"{rs['random (same wall time)']['objective']:.4g} "
                          f"({rs['random (same wall time)']['rollouts']} rollouts)")
+    cost = [r for r in rows if "to_paper_rollouts" in r]
+    if cost:
+        lines += ["", "Cost to a target objective (rollouts until a design first reached it; warm seconds pro rata, "
+                  "compilation excluded; the search is the equal-wall-time random search, in sampling order):", "",
+                  "| case | method | to 0.99 x the paper poles' objective: rollouts | [s] | "
+                  "to the equal-wall-time random search's best: rollouts | [s] |", "|" + " --- |" * 6]
+        for r in cost:
+            lines.append(f"| {r['case']} | {'tuner' if r['poles'] == 'tuned' else 'random search'} | "
+                         f"{fmt(r['to_paper_rollouts'], '.0f')} | {fmt(r['to_paper_s'], '.2f')} | "
+                         f"{fmt(r['to_random_rollouts'], '.0f')} | {fmt(r['to_random_s'], '.2f')} |")
     return "\n".join(lines) + "\n"
 
 
