@@ -122,13 +122,18 @@ def _cast(tree: Any, dtype) -> Any:
 
 @functools.lru_cache(maxsize=8)
 def system(dt_sim: float = 1e-3, dtype: str = "float64"):
-    """(MjModel, mjx.Model, Ids, initial mjx.Data at the home posture) for a simulation step."""
+    """(MjModel, mjx.Model, Ids, initial mjx.Data at the home posture) for a simulation step.
+
+    Built concretely even when first reached inside a trace: the result is cached, and a cached
+    tracer would leak into every later program.
+    """
     mj = arm_model.build(dt_sim)
     data = mujoco.MjData(mj)
     data.qpos[:] = arm_model.home_qpos(mj)
     mujoco.mj_forward(mj, data)
-    mx = _cast(mjx.put_model(mj), jnp.dtype(dtype))
-    d0 = _cast(mjx.put_data(mj, data), jnp.dtype(dtype))
+    with jax.ensure_compile_time_eval():
+        mx = _cast(mjx.put_model(mj), jnp.dtype(dtype))
+        d0 = _cast(mjx.put_data(mj, data), jnp.dtype(dtype))
     return mj, mx, arm_model.ids(mj), d0
 
 
@@ -221,8 +226,15 @@ def simulate(mx: mjx.Model, d0: mjx.Data, i: arm_model.Ids, plant: Plant, arm: A
 
 
 @functools.lru_cache(maxsize=16)
-def _compiled(dt_sim: float, dtype: str, n_ticks: int, n_sub: int, record: bool, batch: str):
+def _compiled(dt_sim: float, dtype: str, n_ticks: int, n_sub: int, record: bool, batch: str,
+              per_design: bool = False):
+    """The jitted batch closed loop f(plant, outer, arm, mv, tol, timeout) -> (Metrics, Record | None).
+
+    plant and outer carry the batch axis, arm is shared; mv, tol and timeout are shared too, or,
+    with `per_design`, batched like the plant (the sweep's per-design scenarios).
+    """
     _, mx, i, d0 = system(dt_sim, dtype)
+    scen_axis = 0 if per_design else None
 
     def one(plant, outer, arm, mv, tol, timeout):
         # Full-precision matmuls: TF32 (the GPU default for float32) would cost ~3 digits.
@@ -232,7 +244,10 @@ def _compiled(dt_sim: float, dtype: str, n_ticks: int, n_sub: int, record: bool,
 
     def many(plant, outer, arm, mv, tol, timeout):
         if batch == "vmap":
-            return jax.vmap(one, in_axes=(0, 0, None, None, None, None))(plant, outer, arm, mv, tol, timeout)
+            in_axes = (0, 0, None, scen_axis, scen_axis, scen_axis)
+            return jax.vmap(one, in_axes=in_axes)(plant, outer, arm, mv, tol, timeout)
+        if per_design:
+            return jax.lax.map(lambda x: one(x[0], x[1], arm, x[2], x[3], x[4]), (plant, outer, mv, tol, timeout))
         return jax.lax.map(lambda po: one(po[0], po[1], arm, mv, tol, timeout), (plant, outer))
 
     return jax.jit(many)

@@ -48,7 +48,7 @@ import jax.numpy as jnp
 
 from uavland_jax.arm import model as arm_model
 from uavland_jax.arm.control import ArmGains, OuterGains, from_design
-from uavland_jax.arm.rollout import Metrics, simulate, system
+from uavland_jax.arm.rollout import Metrics, _compiled
 from uavland_jax.plant import Plant, field_names
 from uavland_jax.rollout import Status
 from uavland_jax.sweep.evaluate import ROLLOUT_FAILED, horizon, rollout_plant, scenario_of
@@ -59,23 +59,9 @@ DTYPE = "float64"
 
 @functools.lru_cache(maxsize=8)
 def _program(n_ticks: int, dt_sim: float, dtype: str, batch: str):
-    # Concrete even when first reached inside a trace (the fused path): the model is cached, and a
-    # cached tracer would leak into every later program.
-    with jax.ensure_compile_time_eval():
-        _, mx, i, d0 = system(dt_sim, dtype)
-
-    def one(plant, outer, arm, mv, tol, timeout):
-        # Full-precision matmuls: TF32 (the GPU default for float32) would cost ~3 digits.
-        with jax.default_matmul_precision("highest"):
-            metrics, _ = simulate(mx, d0, i, plant, arm, outer, mv, tol, timeout, n_ticks=n_ticks)
-        return metrics
-
-    def many(plant, outer, arm, mv, tol, timeout):
-        if batch == "vmap":
-            return jax.vmap(one, in_axes=(0, 0, None, 0, 0, 0))(plant, outer, arm, mv, tol, timeout)
-        return jax.lax.map(lambda x: one(x[0], x[1], arm, x[2], x[3], x[4]), (plant, outer, mv, tol, timeout))
-
-    return jax.jit(many)
+    # `arm.rollout`'s batch closed loop with per-design scenarios, metrics only
+    many = _compiled(dt_sim, dtype, n_ticks, 1, False, batch, per_design=True)
+    return jax.jit(lambda *args: many(*args)[0])
 
 
 def program(n_ticks: int, dt_sim: float = DT_SIM, dtype: str = DTYPE, batch: str = "auto"):
