@@ -147,12 +147,11 @@ def _routh_columns(c: list[jax.Array]) -> list[jax.Array]:
     c = [ck / c[0] for ck in c]
     width = n // 2 + 1
     zero = jnp.zeros_like(c[0])
-    c = c + [zero] * (2 * width + 2 - len(c))
-    prev, cur = c[0 : 2 * width : 2], c[1 : 2 * width + 1 : 2]
+    c = c + [zero] * (2 * width - len(c))
+    prev, cur = c[0::2], c[1::2]  # the first two rows of the array, `width` entries each
     column = [prev[0], cur[0]]
     for _ in range(n - 1):
-        nxt = [(cur[0] * (prev[j + 1] if j + 1 < width else zero) - prev[0] * (cur[j + 1] if j + 1 < width else zero))
-               / cur[0] for j in range(width)]
+        nxt = [(cur[0] * p - prev[0] * q) / cur[0] for p, q in zip(prev[1:] + [zero], cur[1:] + [zero], strict=True)]
         prev, cur = cur, nxt
         column.append(cur[0])
     return column[: n + 1]
