@@ -34,9 +34,9 @@ from uavland_jax.placement.diagnostics import ctrb_matrix, ctrb_measure, pole_er
 from uavland_jax.stability import charpoly, hurwitz, is_hurwitz, polyval_matrix, real_poly_from_roots
 
 try:  # run as a script (benchmarks/ on sys.path) or as a module
-    from bench_design import random_plants
+    from bench_design import random_plants, timed
 except ImportError:  # pragma: no cover
-    from benchmarks.bench_design import random_plants
+    from benchmarks.bench_design import random_plants, timed
 
 POLES = {"x": jnp.full(5, -5.0), "y": jnp.full(5, -5.0), "z": jnp.array([-3.0, -4.0, -5.0])}
 STAGES = ("models", "gains", "charpoly", "ctrb", "routh", "alpha")
@@ -71,14 +71,8 @@ def staged(plant: ul.Plant, upto: str, iterations: int = 60):
 
 
 def best_time(fn, *args, repeats: int) -> tuple[float, float]:
-    t0 = time.perf_counter()
-    jax.block_until_ready(fn(*args))
-    compile_s = time.perf_counter() - t0
-    best = np.inf
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        jax.block_until_ready(fn(*args))
-        best = min(best, time.perf_counter() - t0)
+    """(best of the timed calls [s], first call incl. compile [s]): `bench_design.timed` with min."""
+    best, compile_s, _ = timed(fn, *args, repeats=repeats, reduce=min)
     return best, compile_s
 
 
