@@ -36,11 +36,11 @@ for stage in "$@"; do
     sweep) timeout 150 python3 benchmarks/bench_sweep.py --repeat 2 ;;
     mjx) timeout 330 python3 benchmarks/bench_mjx.py --out "$OUT" --batches 1024 4096 16384 65536 \
               --batches64 1024 4096 16384 --ticks 1000 --c-procs "$(nproc)" --c-ticks 2000 ;;
-    design-big) timeout 150 python3 benchmarks/bench_design.py --sizes 1000000 10000000 --repeats 3 \
+    design-big) timeout 140 python3 benchmarks/bench_design.py --sizes 1000000 10000000 --repeats 3 \
               --cap-python-control 300 --cap-numpy 30000 --out "$OUT/design.json" ;;
-    profile-1e6) timeout 100 python3 benchmarks/bench_profile.py --size 1000000 --repeats 3 \
+    profile-1e6) timeout 90 python3 benchmarks/bench_profile.py --size 1000000 --repeats 3 \
               --out "$OUT/profile.json" ;;
-    mjx-big) timeout 230 python3 benchmarks/bench_mjx.py --out "$OUT" --batches 16384 65536 --dtypes float32 \
+    mjx-big) timeout 280 python3 benchmarks/bench_mjx.py --out "$OUT" --batches 16384 65536 --batches64 16384 \
               --c-procs 0 --ticks 1000 ;;
     tune) timeout 240 python3 benchmarks/bench_tune.py --starts 6 --iters 60 --lr 0.3 --patience 30 \
               --out "$OUT/bench_tune_gpu.md" ;;
