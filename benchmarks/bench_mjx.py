@@ -71,8 +71,12 @@ def _configs(batch: int, seed: int = 0):
     rng = np.random.default_rng(seed)
     g = paper_gains()
     names = ("model_free", "coupled_exact", "decoupling")
-    K = jnp.stack([g[names[k % 3]].K for k in range(batch)])
-    w = jnp.stack([g[names[k % 3]].use_cm for k in range(batch)])
+    # by indexing the three stacked gains, not by stacking `batch` arrays: a jnp.stack of 16384
+    # operands is a 16384-operand concatenate, which on the H100 did not even finish compiling in
+    # 280 s (the earlier "16384 never finished" of this benchmark was this, not MJX)
+    which = np.arange(batch) % 3
+    K = jnp.stack([g[n].K for n in names])[which]
+    w = jnp.stack([g[n].use_cm for n in names])[which]
     plant = Plant.ardrone(m=rng.uniform(0.4, 0.56, batch), l=rng.uniform(0.04, 0.08, batch))
     return plant, OuterGains(K=K, use_cm=w)
 

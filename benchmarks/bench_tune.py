@@ -255,6 +255,10 @@ def main() -> None:
         t0 = time.perf_counter()
         rows += run_case(name, args)
         print(f"{name}: {time.perf_counter() - t0:.1f} s", flush=True)
+        _write(rows, args)  # after every case, so that a run cut off by a time limit keeps its cases
+
+
+def _write(rows: list, args: argparse.Namespace) -> None:
     text = table(rows, args)
     print(text)
     os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)

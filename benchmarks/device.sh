@@ -17,7 +17,7 @@ if ! python3 -c "import mujoco, pydantic, control" 2>/dev/null; then
     .whl/*.whl .whl_extra/*.whl || exit 1
   export PYTHONPATH=/tmp/site:$PWD
 else
-  export PYTHONPATH=$PWD
+  export PYTHONPATH=$PWD${PYTHONPATH:+:$PYTHONPATH}
 fi
 { nvidia-smi --query-gpu=name,memory.total,clocks.max.sm,driver_version --format=csv; nproc;
   python3 -c "import jax; print(jax.__version__, jax.devices())"; } > "$OUT/machine.txt" 2>&1
@@ -33,16 +33,16 @@ for stage in "$@"; do
               --repeats 2 --json "$OUT/hinge.json" ;;
     peers) timeout 150 python3 benchmarks/bench_peers.py --sizes 1000000 --hinge-sizes 100000 --steps 500 \
               --cap 100000 --hinge-cap 1000 --repeats 2 --json "$OUT/peers.json" ;;
-    sweep) timeout 150 python3 benchmarks/bench_sweep.py --repeat 2 ;;
-    mjx) timeout 330 python3 benchmarks/bench_mjx.py --out "$OUT" --batches 1024 4096 16384 65536 \
-              --batches64 1024 4096 16384 --ticks 1000 --c-procs "$(nproc)" --c-ticks 2000 ;;
+    sweep) timeout 100 python3 benchmarks/bench_sweep.py --repeat 2 ;;
+    mjx) timeout 270 python3 benchmarks/bench_mjx.py --out "$OUT" --batches 1024 4096 16384 65536 \
+              --batches64 1024 4096 16384 65536 --ticks 1000 --c-procs "$(nproc)" --c-ticks 2000 ;;
     design-big) timeout 140 python3 benchmarks/bench_design.py --sizes 1000000 10000000 --repeats 3 \
               --cap-python-control 300 --cap-numpy 30000 --out "$OUT/design.json" ;;
     profile-1e6) timeout 90 python3 benchmarks/bench_profile.py --size 1000000 --repeats 3 \
               --out "$OUT/profile.json" ;;
     mjx-big) timeout 280 python3 benchmarks/bench_mjx.py --out "$OUT" --batches 16384 65536 --batches64 16384 \
               --c-procs 0 --ticks 1000 ;;
-    tune) timeout 240 python3 benchmarks/bench_tune.py --starts 6 --iters 60 --lr 0.3 --patience 30 \
+    tune) timeout 190 python3 benchmarks/bench_tune.py --starts 6 --iters 60 --lr 0.3 --patience 30 \
               --out "$OUT/bench_tune_gpu.md" ;;
     *) echo "unknown stage $stage"; continue ;;
   esac > "$OUT/$stage.log" 2>&1
