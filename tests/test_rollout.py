@@ -222,10 +222,27 @@ def test_float32_rollout_matches_float64(plant):
     ({"setpoints": [[0.1, np.nan, 0.3]]}, "setpoints: expected finite"),
     ({"timeout": 0.0}, "timeout and tol must be > 0"),
     ({"bogus": 1.0}, "no field"),
+    ({"euler0": [0.0, 0.0]}, "euler0: expected shape"),
+    ({"euler0": [0.0, np.inf, 0.0]}, "euler0: expected finite"),
+    ({"euler0": [0.0, 1.6, 0.0]}, "gimbal lock"),
 ])
 def test_scenario_rejects_bad_values(kwargs, message):
     with pytest.raises(ValueError, match=message):
         Scenario.default(**kwargs)
+
+
+def test_initial_attitude_disturbance_starts_tilted_and_decays(plant):
+    """Scenario.euler0: the run starts at that attitude (CM at r0, at rest) and the decoupling
+    design, which holds the angles at zero (to rounding) on the paper's moves, brings them back."""
+    eu = np.array([0.05, -0.04, 0.2])
+    traj, m = rollout(plant, _gains("decoupling", "paper"), Scenario.default(euler0=eu), "decoupling",
+                      Sim(t_final=4.0, record_every=10))
+    np.testing.assert_allclose(np.asarray(traj.euler[0]), eu, atol=2e-3)  # first record: after 10 steps
+    np.testing.assert_allclose(np.asarray(traj.r_cm[0]), Scenario.default().r0, atol=2e-3)
+    assert np.max(np.abs(np.asarray(traj.euler[-1]))) < 0.1 * np.max(np.abs(eu))
+    _, upright = rollout(plant, _gains("decoupling", "paper"), Scenario.default(), "decoupling",
+                         Sim(t_final=4.0, record_every=10))
+    assert float(upright.mse_att) < 1e-20 < 1e-3 < float(m.mse_att)  # upright: zero up to rounding
 
 
 def test_experiment_table_and_figures_from_a_rollout(plant, tmp_path):

@@ -2,6 +2,7 @@
 
 import glob
 
+import numpy as np
 import pytest
 
 from uavland_jax.tuning import ConfigError, load_config, parse_config
@@ -35,6 +36,8 @@ BAD = [
     ({**GOOD, "optimizer": {"screen_fraction": float("nan")}}, "optimizer.screen_fraction"),
     ({**GOOD, "optimizer": {"screen_fraction": 1}}, "optimizer.screen_fraction"),  # strict: an int is not a fraction
     ({**GOOD, "optimizer": {"screen_sampler": "halton"}}, "optimizer.screen_sampler"),
+    ({**GOOD, "scenario": {"euler0_deg": [0.0, 95.0, 0.0]}}, "gimbal lock"),
+    ({**GOOD, "scenario": {"euler0_deg": [0.0, 0.0, 10.0]}, "eval": {"mjx": True}}, "starts the UAV upright"),
     ({**GOOD, "optimizer": {"screen_fraction": 0.95, "iters": 10, "starts": 4}}, "no iteration"),
     ({**GOOD, "optimizer": {"screen_fraction": 0.05, "iters": 10, "starts": 4}}, "fewer than the 4 starts"),
 ]
@@ -58,6 +61,12 @@ def test_strategy_reaches_the_settings():
     s = cfg.settings()
     assert (s.strategy, s.screen_fraction, s.screen_sampler) == ("starts", 0.4, "uniform")
     assert parse_config(GOOD).settings().strategy == "screen"  # the default
+
+
+def test_initial_attitude_reaches_the_scenario():
+    cfg = parse_config({**GOOD, "scenario": {"euler0_deg": [0.0, 0.0, 10.0]}})
+    np.testing.assert_allclose(np.asarray(cfg.make_scenario().euler0), [0.0, 0.0, np.radians(10.0)])
+    np.testing.assert_array_equal(np.asarray(parse_config(GOOD).make_scenario().euler0), 0.0)
 
 
 def test_missing_file(tmp_path):

@@ -53,6 +53,31 @@ def test_gradient_matches_finite_differences(controller, model):
         np.testing.assert_allclose(ad, fd, rtol=_RTOL, atol=_ATOL, err_msg=f"{controller} at {th}")
 
 
+def test_rotational_poles_need_an_attitude_disturbance():
+    """Decoupling at the hinge level: on the paper's moves the angles stay at zero, so the psi
+    poles get no gradient (below 1e-30: the smoothing epsilons); an initial attitude
+    (Scenario.euler0) gives them one, and it matches finite differences."""
+    plant = Plant.ardrone()
+    flown = jax.tree.map(lambda a: a[None], plant)
+    par = Parametrization.create("decoupling")
+    pr = Problem(param=par, model="paper", schedule=SCHEDULE, weights=WEIGHTS)
+    th = par.paper_theta()
+
+    def value(theta, sc):
+        return evaluate(pr, theta, plant, flown, sc).value
+
+    upright = jax.grad(value)(th, Scenario.default(**SCENARIO))
+    assert np.max(np.abs(np.asarray(upright["psi"]))) < 1e-30  # zero up to the smoothing epsilons
+    tilted_sc = Scenario.default(**SCENARIO, euler0=(0.03, -0.03, 0.2))
+    tilted = jax.grad(value)(th, tilted_sc)
+    g = np.asarray(tilted["psi"])
+    assert np.all(np.isfinite(g)) and np.max(np.abs(g)) > 1e-4
+    d = jnp.asarray(g / np.linalg.norm(g))
+    shift = lambda h: {**th, "psi": th["psi"] + h * d}  # noqa: E731
+    fd = (value(shift(_H), tilted_sc) - value(shift(-_H), tilted_sc)) / (2 * _H)
+    np.testing.assert_allclose(float(fd), float(np.linalg.norm(g)), rtol=_RTOL, atol=_ATOL)
+
+
 # Poles of a design that diverges within 0.15 s (coupled, paper model: gains ~4e4, found among
 # random starts); with the paper's coupled poles it is the y design that diverges (PAPER_NOTES 4).
 _DIVERGING = {"x": [-11.78, -10.07, -19.07, -17.73, -11.84], "y": [-12.70, -7.48, -7.67, -6.58, -16.61],

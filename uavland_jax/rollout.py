@@ -164,7 +164,7 @@ def _rollout_one(plant: Plant, K: dict[str, jax.Array], scenario: Scenario, cont
     plant, K, scenario = cast(plant), cast(K), cast(scenario)
     track_ee = controller == "model_free"
     dt = jnp.asarray(sim.dt, dtype)
-    x0 = hinge.hover_state(plant, scenario.r0, dtype=dtype)
+    x0 = hinge.hover_state(plant, scenario.r0, scenario.euler0, dtype=dtype)
     track0, _ = _tracked(plant, x0, track_ee)
     offset = jnp.stack([0.0, 0.0, plant.l]).astype(dtype) if track_ee else jnp.zeros(3, dtype)
     targets = scenario.setpoints - offset  # (S, 3) set-points of the tracked point
@@ -331,7 +331,8 @@ def rollout_batch(plant: Plant, K: dict[str, jax.Array], scenario: Scenario, con
     plants = Plant(**{f: flat(getattr(plant, f), 0) for f in field_names()})
     Ks = {ax: flat(v, 2) for ax, v in K.items()}
     scenarios = Scenario(r0=flat(scenario.r0, 1), setpoints=flat(scenario.setpoints, 2),
-                         timeout=flat(scenario.timeout, 0), tol=flat(scenario.tol, 0))
+                         timeout=flat(scenario.timeout, 0), tol=flat(scenario.tol, 0),
+                         euler0=flat(scenario.euler0, 1))
     sim = _resolve(sim, scenario)
     traj, metrics = _rollout_batch_jit(plants, Ks, scenarios, controller, sim)
     unflat = lambda t: jax.tree.map(lambda a: a.reshape(*shape, *a.shape[1:]), t)  # noqa: E731

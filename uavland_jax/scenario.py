@@ -49,17 +49,26 @@ class Scenario:
       | setpoints | (..., S, 3)| m   | CM set-points, sent one after the other                  |
       | timeout   | (...)     | s    | time allowed per segment before the run is a timeout     |
       | tol       | (...)     | m    | switching radius around the active set-point (1 cm)      |
+      | euler0    | (..., 3)  | rad  | initial UAV attitude (phi, theta, psi), ZYX; default 0   |
+
+    `euler0` is an initial attitude disturbance (the UAV at rest, CM at r0, tilted/turned by
+    euler0). The paper's runs start upright (zero); a nonzero value excites the rotational modes,
+    which the paper's move sequence alone does not excite at the hinge level for the decoupling
+    design (it holds the angles at zero there, to rounding, so its rotational poles, psi's among
+    them, have no effect on any metric without it). The MJX level starts upright only (`arm.scenario`).
     """
 
     r0: jax.Array
     setpoints: jax.Array
     timeout: jax.Array
     tol: jax.Array
+    euler0: jax.Array
 
     @classmethod
     def default(cls, **overrides: Any) -> Scenario:
         """The default four-set-point sequence of the module table; keywords override fields."""
-        values = dict(r0=DEFAULT_R0, setpoints=DEFAULT_SETPOINTS, timeout=DEFAULT_TIMEOUT, tol=DEFAULT_TOL)
+        values = dict(r0=DEFAULT_R0, setpoints=DEFAULT_SETPOINTS, timeout=DEFAULT_TIMEOUT, tol=DEFAULT_TOL,
+                      euler0=(0.0, 0.0, 0.0))
         unknown = set(overrides) - set(values)
         if unknown:
             raise ValueError(f"Scenario has no field(s) {sorted(unknown)}; fields are {sorted(values)}")
@@ -68,21 +77,26 @@ class Scenario:
 
     @classmethod
     def create(cls, r0: Any, setpoints: Any, timeout: Any = DEFAULT_TIMEOUT,
-               tol: Any = DEFAULT_TOL) -> Scenario:
+               tol: Any = DEFAULT_TOL, euler0: Any = (0.0, 0.0, 0.0)) -> Scenario:
         """Build and validate a scenario (float64); raises ValueError on bad shapes or values."""
         r0_, sp_ = np.asarray(r0, np.float64), np.asarray(setpoints, np.float64)
         timeout_, tol_ = np.asarray(timeout, np.float64), np.asarray(tol, np.float64)
+        eu_ = np.asarray(euler0, np.float64)
         if r0_.shape[-1:] != (3,):
             raise ValueError(f"Scenario.r0: expected shape (..., 3), found {r0_.shape}")
+        if eu_.shape[-1:] != (3,):
+            raise ValueError(f"Scenario.euler0: expected shape (..., 3) (phi, theta, psi) [rad], found {eu_.shape}")
         if sp_.ndim < 2 or sp_.shape[-1] != 3 or sp_.shape[-2] < 1:
             raise ValueError(f"Scenario.setpoints: expected shape (..., S, 3) with S >= 1, found {sp_.shape}")
-        for name, v in (("r0", r0_), ("setpoints", sp_), ("timeout", timeout_), ("tol", tol_)):
+        for name, v in (("r0", r0_), ("setpoints", sp_), ("timeout", timeout_), ("tol", tol_), ("euler0", eu_)):
             if not np.all(np.isfinite(v)):
                 raise ValueError(f"Scenario.{name}: expected finite values, found {v[~np.isfinite(v)][:3]}")
+        if np.any(np.abs(eu_[..., 1]) >= np.pi / 2):
+            raise ValueError(f"Scenario.euler0: expected |theta| < pi/2 (ZYX gimbal lock), found {eu_[..., 1]}")
         if np.any(timeout_ <= 0) or np.any(tol_ <= 0):
             raise ValueError(f"Scenario: timeout and tol must be > 0, found timeout={timeout_}, tol={tol_}")
         return cls(r0=jnp.asarray(r0_), setpoints=jnp.asarray(sp_), timeout=jnp.asarray(timeout_),
-                   tol=jnp.asarray(tol_))
+                   tol=jnp.asarray(tol_), euler0=jnp.asarray(eu_))
 
     @property
     def n_setpoints(self) -> int:
@@ -93,7 +107,7 @@ class Scenario:
     def batch_shape(self) -> tuple[int, ...]:
         """Broadcast leading shape of the fields (() for one scenario)."""
         return tuple(np.broadcast_shapes(self.r0.shape[:-1], self.setpoints.shape[:-2],
-                                         np.shape(self.timeout), np.shape(self.tol)))
+                                         np.shape(self.timeout), np.shape(self.tol), self.euler0.shape[:-1]))
 
     def horizon(self) -> float:
         """S * max(timeout) [s]: a simulated time long enough that every run ends (concrete values)."""

@@ -280,6 +280,7 @@ def scenario_of(space: DesignSpace, params: dict[str, jax.Array]) -> Any:
         setpoints=r0 + scale[..., None, None] * (sp - r0),
         timeout=params.get("timeout", jnp.full(shape, DEFAULT_TIMEOUT)),
         tol=params.get("tol", jnp.full(shape, DEFAULT_TOL)),
+        euler0=jnp.zeros((*shape, 3)),
     )
     return scenario
 

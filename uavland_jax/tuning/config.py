@@ -11,6 +11,9 @@ Layout (every table is optional; `name` and `controller` are required)::
     [scenario]                      # the Section IV experiment (uavland_jax.scenario)
     tol = 0.01                      # m, switching radius / settle radius
     # r0 = [0.6, 0.0, 0.5]; setpoints = [[1.0, 0.0, 0.5], ...]   (default: Scenario.default())
+    euler0_deg = [0.0, 0.0, 0.0]    # deg, initial UAV attitude (phi, theta, psi); nonzero excites the
+                                    # rotational modes (needed to tune decoupling's rotational poles;
+                                    # hinge level only: not with eval.mjx)
 
     [poles]                         # parametrisation (uavland_jax.tuning.parametrize)
     axes = ["x", "y", "z", "psi"]   # tuned axes (default all); the others keep the paper's poles
@@ -59,6 +62,7 @@ Layout (every table is optional; `name` and `controller` are required)::
 
 from __future__ import annotations
 
+import math
 import tomllib
 from pathlib import Path
 from typing import Annotated, Literal
@@ -89,6 +93,13 @@ class ScenarioConfig(_Model):
     tol: PosNumber = 0.01
     r0: tuple[Number, Number, Number] | None = None
     setpoints: list[tuple[Number, Number, Number]] | None = Field(default=None, min_length=1)
+    euler0_deg: tuple[Number, Number, Number] = (0.0, 0.0, 0.0)
+
+    @model_validator(mode="after")
+    def _check(self) -> ScenarioConfig:
+        if not abs(self.euler0_deg[1]) < 90.0:
+            raise ValueError(f"euler0_deg: expected |theta| < 90 deg (gimbal lock), found {self.euler0_deg[1]}")
+        return self
 
 
 class PolesConfig(_Model):
@@ -211,6 +222,9 @@ class TuneConfig(_Model):
         if bad:
             raise ValueError(f"plant: unknown field(s) {bad}; fields are {field_names()}")
         self.parametrization()  # layout / bounds / axes errors surface here
+        if self.eval.mjx and any(v != 0 for v in self.scenario.euler0_deg):
+            raise ValueError("eval.mjx: the MJX level starts the UAV upright; expected scenario.euler0_deg = [0, 0, 0] "
+                             f"with eval.mjx = true, found {list(self.scenario.euler0_deg)}")
         return self
 
     # ---- the library objects this config names
@@ -243,7 +257,8 @@ class TuneConfig(_Model):
     def make_scenario(self, timeout: float | None = None):
         from uavland_jax.scenario import DEFAULT_TIMEOUT, Scenario
 
-        kw = {"tol": self.scenario.tol, "timeout": DEFAULT_TIMEOUT if timeout is None else timeout}
+        kw = {"tol": self.scenario.tol, "timeout": DEFAULT_TIMEOUT if timeout is None else timeout,
+              "euler0": tuple(math.radians(v) for v in self.scenario.euler0_deg)}
         if self.scenario.r0 is not None:
             kw["r0"] = self.scenario.r0
         if self.scenario.setpoints is not None:

@@ -130,7 +130,7 @@ def smooth_rollout(plant: Plant, K: dict[str, jax.Array], scenario: Scenario, co
     """
     track_ee = controller == "model_free"
     dt = schedule.dt
-    x0 = hinge.hover_state(plant, scenario.r0)
+    x0 = hinge.hover_state(plant, scenario.r0, scenario.euler0)
 
     def tracked(x):
         if track_ee:
