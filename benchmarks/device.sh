@@ -40,7 +40,7 @@ for stage in "$@"; do
               --cap-python-control 300 --cap-numpy 30000 --out "$OUT/design.json" ;;
     profile-1e6) timeout 90 python3 benchmarks/bench_profile.py --size 1000000 --repeats 3 \
               --out "$OUT/profile.json" ;;
-    mjx-big) timeout 200 python3 benchmarks/bench_mjx.py --out "$OUT" --batches 16384 65536 --batches64 16384 \
+    mjx-big) timeout 140 python3 benchmarks/bench_mjx.py --out "$OUT" --batches 16384 65536 --batches64 16384 \
               --c-procs "$(nproc)" --c-ticks 2000 --ticks 1000 ;;
     tune) timeout 190 python3 benchmarks/bench_tune.py --starts 6 --iters 60 --lr 0.3 --patience 30 \
               --out "$OUT/bench_tune_gpu.md" ;;
