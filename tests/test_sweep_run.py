@@ -239,6 +239,20 @@ def test_hinge_level_rows(tmp_path):
     assert not late["ok"].any() and linear["ok"].all()
 
 
+def test_initial_attitude_is_a_sweepable_scenario_parameter(tmp_path):
+    """[scenario] phi0_deg/theta0_deg/psi0_deg reach the hinge rollout (Scenario.euler0): the
+    decoupling design, upright to rounding on the moves alone, now has an attitude error."""
+    config = parse({"name": "a", "controllers": ["decoupling"], "levels": ["hinge"],
+                    "scenario": {"timeout": 3.0, "scale": 0.05, "psi0_deg": {"values": [0.0, 10.0]},
+                                 "theta0_deg": -2.0}})
+    run(config, tmp_path / "res", log=quiet, tty=False)
+    df = load(tmp_path / "res").set_index("psi0_deg")
+    assert sorted(df.index) == [0.0, 10.0] and (df["theta0_deg"] == -2.0).all()
+    # the initial tilt of 2 deg (pitch only, then yaw) is the peak tilt of both runs
+    np.testing.assert_allclose(df["peak_tilt"], 2.0, rtol=1e-3)
+    assert df.loc[10.0, "mse_att"] > df.loc[0.0, "mse_att"] > 0
+
+
 def test_mjx_level_is_available_and_a_missing_entry_is_a_config_error(tmp_path, monkeypatch):
     from uavland_jax.arm import sweep_columns
     from uavland_jax.sweep import available_levels

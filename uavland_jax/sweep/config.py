@@ -80,9 +80,11 @@ PAPER_POLES: dict[str, dict[str, list[Any]]] = {
         "psi": [-3.0, -3.0, -3.0],
     },
 }
-# Scenario parameters of the rollout levels: per-segment timeout [s], switching radius [m], and a
-# factor on the default set-point moves (uavland_jax.scenario).
-SCENARIO_PARAMS = ("timeout", "tol", "scale")
+# Scenario parameters of the rollout levels: per-segment timeout [s], switching radius [m], a
+# factor on the default set-point moves, and the initial UAV attitude [deg] (`Scenario.euler0`;
+# hinge level only) (uavland_jax.scenario).
+ATTITUDE_PARAMS = ("phi0_deg", "theta0_deg", "psi0_deg")
+SCENARIO_PARAMS = ("timeout", "tol", "scale", *ATTITUDE_PARAMS)
 FUNCTIONS = ("sqrt", "exp", "log", "sin", "cos", "tan", "abs", "minimum", "maximum")
 SPEC_KINDS = ("values", "linspace", "logspace", "uniform", "log_uniform", "expr")
 GRID_KINDS = ("values", "linspace", "logspace")
@@ -414,7 +416,14 @@ class SweepConfig(_Model):
                     "scenario.timeout: expected a number, grid or random range (it sets the static "
                     "simulated time), found an expression"
                 )
-            if any(v <= 0 for v in spec_extremes(spec)):
+            if name in ATTITUDE_PARAMS:
+                if "mjx" in self.levels:
+                    problems.append(f"scenario.{name}: the mjx level starts the UAV upright; an initial attitude "
+                                    f"needs levels without mjx, found levels {self.levels}")
+                if name == "theta0_deg" and any(abs(v) >= 90 for v in spec_extremes(spec)):
+                    problems.append(f"scenario.theta0_deg: expected |values| < 90 (ZYX gimbal lock), "
+                                    f"found {spec_extremes(spec)}")
+            elif any(v <= 0 for v in spec_extremes(spec)):
                 problems.append(f"scenario.{name}: expected values > 0, found {spec_extremes(spec)}")
         problems += self._check_sampling()
         problems += self._check_ranges()

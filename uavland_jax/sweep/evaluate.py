@@ -15,7 +15,9 @@ Every level returns a dict of (B,) arrays (B designs), all computed on the devic
   experiment on the nonlinear hinged dynamics (`uavland_jax.rollout.rollout_batch`, metrics-only):
   `rollout_status`, `t_complete`, `t_end`, `segments`, `mse_pos`, `mse_att`, `max_path_dev`,
   `peak_acc`, `peak_dtau`, `peak_tilt`. Scenario parameters (`[scenario]`): `timeout` [s] per
-  segment, `tol` [m] switching radius, `scale` of the default set-point moves (all sweepable).
+  segment, `tol` [m] switching radius, `scale` of the default set-point moves, and `phi0_deg`,
+  `theta0_deg`, `psi0_deg` the initial UAV attitude (`Scenario.euler0`; not at the mjx level),
+  all sweepable.
 * "mjx": the linear columns plus the same rollout columns, under the same names, from the full
   arm + hinge + UAV system in MuJoCo MJX (`uavland_jax.arm.sweep_columns`), and the joint-torque
   peaks `tau_peak`, `tau_peak_1` .. `tau_peak_7` [N m]. The `level` column tells the two apart.
@@ -267,7 +269,8 @@ def scenario_of(space: DesignSpace, params: dict[str, jax.Array]) -> Any:
     """The chunk's Section IV scenarios, a `Scenario` with (B,) leading, for the rollout levels.
 
     Scenario parameters (`[scenario]`, each (B,) or absent): `timeout` per segment [s], `tol`
-    switching radius [m], `scale` of the default set-point moves.
+    switching radius [m], `scale` of the default set-point moves, `phi0_deg`, `theta0_deg`,
+    `psi0_deg` initial attitude [deg] (default 0).
     """
     from uavland_jax.scenario import DEFAULT_R0, DEFAULT_SETPOINTS, DEFAULT_TIMEOUT, DEFAULT_TOL, Scenario
 
@@ -280,7 +283,8 @@ def scenario_of(space: DesignSpace, params: dict[str, jax.Array]) -> Any:
         setpoints=r0 + scale[..., None, None] * (sp - r0),
         timeout=params.get("timeout", jnp.full(shape, DEFAULT_TIMEOUT)),
         tol=params.get("tol", jnp.full(shape, DEFAULT_TOL)),
-        euler0=jnp.zeros((*shape, 3)),
+        euler0=jnp.deg2rad(jnp.stack([params.get(k, jnp.zeros(shape)) for k in ("phi0_deg", "theta0_deg", "psi0_deg")],
+                                     axis=-1)),
     )
     return scenario
 
