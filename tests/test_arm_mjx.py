@@ -65,6 +65,22 @@ def test_statuses_are_rows(mjx_run):
 
 
 @pytest.mark.slow
+def test_initial_attitude_matches_mujoco_c():
+    """Scenario.euler0 at the MJX level: the ball joint starts turned so that the UAV has that
+    world attitude (arm at home), in MJX and in the C reference alike, and the runs agree."""
+    eu = np.array([0.05, -0.04, 0.2])
+    sc = Scenario.create(r0=DEFAULT_R0, setpoints=[DEFAULT_R0], tol=0.03, timeout=0.3, euler0=eu)
+    g = paper_gains()
+    _, rec = rollout(Plant.ardrone(), g["decoupling"], scenario=sc, batch="map", t_max=0.3, record=True)
+    tr = rollout_c(Plant.ardrone(), g["decoupling"], 0.3, scenario=sc)
+    np.testing.assert_allclose(np.asarray(rec.Phi[0]), eu, atol=1e-3)  # after the first 1 ms step
+    np.testing.assert_allclose(tr.Phi[0], eu, atol=1e-3)
+    np.testing.assert_allclose(np.asarray(rec.qpos), tr.qpos, rtol=0, atol=_QPOS_ATOL)
+    np.testing.assert_allclose(np.asarray(rec.ctrl), tr.ctrl, rtol=0, atol=_CTRL_ATOL)
+    assert np.max(np.abs(np.asarray(rec.Phi[-1]))) < np.max(np.abs(eu))  # the PD law brings it back
+
+
+@pytest.mark.slow
 def test_vmap_matches_mujoco_c():
     """vmap (the GPU path) == MuJoCo C over two ticks (vmapped MJX is ~0.5 s a tick on the CPU);
     lax.map is checked against C above, so loop == map == vmap."""

@@ -91,8 +91,6 @@ BAD = [
      ["poles.model_free.z: expected finite poles with real part < 0", "at design 1"]),
     ("scenario without rollout level", cfg(scenario={"timeout": 0.1}),
      ["scenario: used only by the levels hinge and mjx", "found levels ['linear']"]),
-    ("initial attitude at the mjx level", cfg(levels=["mjx"], scenario={"psi0_deg": 10.0}),
-     ["scenario.psi0_deg: the mjx level starts the UAV upright", "found levels ['mjx']"]),
     ("initial pitch at gimbal lock", cfg(levels=["hinge"], scenario={"theta0_deg": {"values": [0.0, 90.0]}}),
      ["scenario.theta0_deg: expected |values| < 90", "found [0.0, 90.0]"]),
     ("empty column list", cfg(run={"columns": []}), ["run.columns", "at least 1 item", "found []"]),

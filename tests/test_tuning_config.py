@@ -37,7 +37,6 @@ BAD = [
     ({**GOOD, "optimizer": {"screen_fraction": 1}}, "optimizer.screen_fraction"),  # strict: an int is not a fraction
     ({**GOOD, "optimizer": {"screen_sampler": "halton"}}, "optimizer.screen_sampler"),
     ({**GOOD, "scenario": {"euler0_deg": [0.0, 95.0, 0.0]}}, "gimbal lock"),
-    ({**GOOD, "scenario": {"euler0_deg": [0.0, 0.0, 10.0]}, "eval": {"mjx": True}}, "starts the UAV upright"),
     ({**GOOD, "optimizer": {"screen_fraction": 0.95, "iters": 10, "starts": 4}}, "no iteration"),
     ({**GOOD, "optimizer": {"screen_fraction": 0.05, "iters": 10, "starts": 4}}, "fewer than the 4 starts"),
 ]

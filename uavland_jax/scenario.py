@@ -55,7 +55,8 @@ class Scenario:
     euler0). The paper's runs start upright (zero); a nonzero value excites the rotational modes,
     which the paper's move sequence alone does not excite at the hinge level for the decoupling
     design (it holds the angles at zero there, to rounding, so its rotational poles, psi's among
-    them, have no effect on any metric without it). The MJX level starts upright only (`arm.scenario`).
+    them, have no effect on any metric without it). At the MJX level the ball joint starts turned
+    so that the UAV has this world attitude, the arm in its home posture.
     """
 
     r0: jax.Array

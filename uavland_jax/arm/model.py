@@ -28,6 +28,7 @@ Everything is contact-free (contype = conaffinity = 0).
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import jax.numpy as jnp
 import mujoco
@@ -188,6 +189,21 @@ def home_qpos(model: mujoco.MjModel) -> np.ndarray:
     qpos[:N_ARM] = Q_HOME
     qpos[ids(model).hinge_qpos] = 1.0
     return qpos
+
+
+def tilted_hinge_quat(q_uav_home: Any, euler0: Any) -> Any:
+    """Ball-joint quaternion (w, x, y, z) that starts the UAV at the world attitude of the ZYX Euler
+    angles `euler0` (phi, theta, psi) [rad], given its world orientation `q_uav_home` with the ball
+    joint at identity (`data.xquat` of the UAV body at the home posture): conj(q_home) x q(euler0).
+
+    `Scenario.euler0` at the MJX level; jnp arithmetic, so it serves the MJX program and the C
+    reference alike.
+    """
+    from uavland_jax import hinge
+
+    q_home = jnp.asarray(q_uav_home)
+    conj = q_home * jnp.asarray([1.0, -1.0, -1.0, -1.0], q_home.dtype)
+    return hinge.quat_multiply(conj, hinge.quat_from_euler(jnp.asarray(euler0, q_home.dtype)))
 
 
 def set_plant_c(model: mujoco.MjModel, plant: Plant) -> mujoco.MjModel:

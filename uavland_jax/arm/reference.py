@@ -105,6 +105,10 @@ def rollout_c(plant: Plant, outer: OuterGains, t_end: float | None = None, *, ar
     i = arm_model.ids(m)
     d = mujoco.MjData(m)
     d.qpos[:] = arm_model.home_qpos(m)
+    if np.any(np.asarray(sc.euler0) != 0):  # Scenario.euler0: start the UAV at that world attitude
+        mujoco.mj_kinematics(m, d)
+        q = arm_model.tilted_hinge_quat(np.array(d.xquat[i.uav_body]), np.asarray(sc.euler0, float))
+        d.qpos[i.hinge_qpos:i.hinge_qpos + 4] = np.asarray(q)
     dt = n_sub * dt_sim
     n = int(round(t_end / dt))
     c = CtrlState(np.zeros(3), np.zeros(3))

@@ -138,7 +138,7 @@ def system(dt_sim: float = 1e-3, dtype: str = "float64"):
 
 
 def simulate(mx: mjx.Model, d0: mjx.Data, i: arm_model.Ids, plant: Plant, arm: ArmGains,
-             outer: OuterGains, mv, tol, timeout, *, n_ticks: int, n_sub: int = 1,
+             outer: OuterGains, mv, tol, timeout, euler0=None, *, n_ticks: int, n_sub: int = 1,
              record: bool = False) -> tuple[Metrics, Record | None]:
     """One configuration's closed loop (traceable; batch it with vmap or lax.map).
 
@@ -147,6 +147,8 @@ def simulate(mx: mjx.Model, d0: mjx.Data, i: arm_model.Ids, plant: Plant, arm: A
       plant, arm, outer: one configuration (scalar plant fields).
       mv: (S, 3) set-point moves relative to the start [m] (`arm.scenario.moves`).
       tol: switching radius [m]. timeout: per-segment timeout [s].
+      euler0: (3,) initial UAV attitude [rad] (`Scenario.euler0`; None or zero: the home posture,
+        upright): the ball joint starts turned so that the UAV has that world attitude.
       n_ticks: control ticks. n_sub: simulation steps per tick. record: also return `Record`.
     """
     m = arm_model.with_plant(mx, plant, i)
@@ -159,6 +161,11 @@ def simulate(mx: mjx.Model, d0: mjx.Data, i: arm_model.Ids, plant: Plant, arm: A
         d = mjx.fwd_velocity(m, mjx.fwd_position(m, d))
         return d, sense(m, d, i)
 
+    if euler0 is not None:
+        eu = jnp.asarray(euler0, dtype)
+        a = i.hinge_qpos
+        tilted = d0.qpos.at[a:a + 4].set(arm_model.tilted_hinge_quat(d0.xquat[i.uav_body].astype(dtype), eu))
+        d0 = d0.replace(qpos=jnp.where(jnp.any(eu != 0), tilted, d0.qpos))  # upright: the home posture as is
     d_init, s0 = point(d0)
     w = outer.use_cm
     r_0 = w * s0.r_CM + (1.0 - w) * s0.r_EE
@@ -228,27 +235,27 @@ def simulate(mx: mjx.Model, d0: mjx.Data, i: arm_model.Ids, plant: Plant, arm: A
 @functools.lru_cache(maxsize=16)
 def _compiled(dt_sim: float, dtype: str, n_ticks: int, n_sub: int, record: bool, batch: str,
               per_design: bool = False):
-    """The jitted batch closed loop f(plant, outer, arm, mv, tol, timeout) -> (Metrics, Record | None).
+    """The jitted batch closed loop f(plant, outer, arm, mv, tol, timeout, euler0) -> (Metrics, Record | None).
 
-    plant and outer carry the batch axis, arm is shared; mv, tol and timeout are shared too, or,
-    with `per_design`, batched like the plant (the sweep's per-design scenarios).
+    plant and outer carry the batch axis, arm is shared; mv, tol, timeout and euler0 are shared
+    too, or, with `per_design`, batched like the plant (the sweep's per-design scenarios).
     """
     _, mx, i, d0 = system(dt_sim, dtype)
     scen_axis = 0 if per_design else None
 
-    def one(plant, outer, arm, mv, tol, timeout):
+    def one(plant, outer, arm, mv, tol, timeout, euler0):
         # Full-precision matmuls: TF32 (the GPU default for float32) would cost ~3 digits.
         with jax.default_matmul_precision("highest"):
-            return simulate(mx, d0, i, plant, arm, outer, mv, tol, timeout, n_ticks=n_ticks, n_sub=n_sub,
+            return simulate(mx, d0, i, plant, arm, outer, mv, tol, timeout, euler0, n_ticks=n_ticks, n_sub=n_sub,
                             record=record)
 
-    def many(plant, outer, arm, mv, tol, timeout):
+    def many(plant, outer, arm, mv, tol, timeout, euler0):
         if batch == "vmap":
-            in_axes = (0, 0, None, scen_axis, scen_axis, scen_axis)
-            return jax.vmap(one, in_axes=in_axes)(plant, outer, arm, mv, tol, timeout)
+            in_axes = (0, 0, None, scen_axis, scen_axis, scen_axis, scen_axis)
+            return jax.vmap(one, in_axes=in_axes)(plant, outer, arm, mv, tol, timeout, euler0)
         if per_design:
-            return jax.lax.map(lambda x: one(x[0], x[1], arm, x[2], x[3], x[4]), (plant, outer, mv, tol, timeout))
-        return jax.lax.map(lambda po: one(po[0], po[1], arm, mv, tol, timeout), (plant, outer))
+            return jax.lax.map(lambda x: one(x[0], x[1], arm, *x[2:]), (plant, outer, mv, tol, timeout, euler0))
+        return jax.lax.map(lambda po: one(po[0], po[1], arm, mv, tol, timeout, euler0), (plant, outer))
 
     return jax.jit(many)
 
@@ -306,7 +313,7 @@ def prepare(plant: Plant, outer: OuterGains, *, arm: ArmGains | None = None, sce
     flat = lambda x, tail: jnp.broadcast_to(x, shape + tail).reshape((size,) + tail)  # noqa: E731
     plant_b = Plant(**{f: flat(getattr(plant, f), ()) for f in field_names()})
     outer_b = OuterGains(K=flat(outer.K, (6, 18)), use_cm=flat(outer.use_cm, ()))
-    args = _cast((plant_b, outer_b, arm, jnp.asarray(moves(sc)), sc.tol, sc.timeout), jnp.dtype(dname))
+    args = _cast((plant_b, outer_b, arm, jnp.asarray(moves(sc)), sc.tol, sc.timeout, sc.euler0), jnp.dtype(dname))
     fn = _compiled(float(dt_sim), dname, n_ticks, int(n_sub), bool(record), batch)
     return fn, args, dname, shape
 

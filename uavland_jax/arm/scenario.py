@@ -31,13 +31,10 @@ MAX_ERROR = 5.0  # m, as `rollout.Sim.max_error`
 
 
 def coerce(scenario: Any) -> Scenario:
-    """None -> `Scenario.default()`; a single (unbatched) scenario, starting upright, is required."""
+    """None -> `Scenario.default()`; a single (unbatched) scenario is required."""
     sc = Scenario.default() if scenario is None else scenario
     if sc.batch_shape != ():
         raise ValueError(f"scenario: the MJX level takes one scenario, found batch shape {sc.batch_shape}")
-    if np.any(np.asarray(sc.euler0) != 0):
-        raise ValueError("scenario: the MJX level starts the UAV upright (its initial hinge state is the arm's home "
-                         f"posture); expected euler0 = 0, found {np.asarray(sc.euler0)}")
     return sc
 
 

@@ -109,7 +109,8 @@ def sweep_inputs(space: Any, case: Any, params: dict[str, jax.Array], design: An
     scenario = scenario_of(space, params)
     # moves relative to the start, as `arm.scenario.moves` (setpoints - r0)
     mv = (scenario.setpoints - scenario.r0[..., None, :]).astype(dtype)
-    args = (plant, outer, ArmGains.paper(), mv, scenario.tol.astype(dtype), scenario.timeout.astype(dtype))
+    args = (plant, outer, ArmGains.paper(), mv, scenario.tol.astype(dtype), scenario.timeout.astype(dtype),
+            scenario.euler0.astype(dtype))
     return args, flyable
 
 

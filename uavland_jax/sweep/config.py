@@ -81,8 +81,8 @@ PAPER_POLES: dict[str, dict[str, list[Any]]] = {
     },
 }
 # Scenario parameters of the rollout levels: per-segment timeout [s], switching radius [m], a
-# factor on the default set-point moves, and the initial UAV attitude [deg] (`Scenario.euler0`;
-# hinge level only) (uavland_jax.scenario).
+# factor on the default set-point moves, and the initial UAV attitude [deg] (`Scenario.euler0`)
+# (uavland_jax.scenario).
 ATTITUDE_PARAMS = ("phi0_deg", "theta0_deg", "psi0_deg")
 SCENARIO_PARAMS = ("timeout", "tol", "scale", *ATTITUDE_PARAMS)
 FUNCTIONS = ("sqrt", "exp", "log", "sin", "cos", "tan", "abs", "minimum", "maximum")
@@ -417,9 +417,6 @@ class SweepConfig(_Model):
                     "simulated time), found an expression"
                 )
             if name in ATTITUDE_PARAMS:
-                if "mjx" in self.levels:
-                    problems.append(f"scenario.{name}: the mjx level starts the UAV upright; an initial attitude "
-                                    f"needs levels without mjx, found levels {self.levels}")
                 if name == "theta0_deg" and any(abs(v) >= 90 for v in spec_extremes(spec)):
                     problems.append(f"scenario.theta0_deg: expected |values| < 90 (ZYX gimbal lock), "
                                     f"found {spec_extremes(spec)}")

@@ -16,8 +16,7 @@ Every level returns a dict of (B,) arrays (B designs), all computed on the devic
   `rollout_status`, `t_complete`, `t_end`, `segments`, `mse_pos`, `mse_att`, `max_path_dev`,
   `peak_acc`, `peak_dtau`, `peak_tilt`. Scenario parameters (`[scenario]`): `timeout` [s] per
   segment, `tol` [m] switching radius, `scale` of the default set-point moves, and `phi0_deg`,
-  `theta0_deg`, `psi0_deg` the initial UAV attitude (`Scenario.euler0`; not at the mjx level),
-  all sweepable.
+  `theta0_deg`, `psi0_deg` the initial UAV attitude (`Scenario.euler0`), all sweepable.
 * "mjx": the linear columns plus the same rollout columns, under the same names, from the full
   arm + hinge + UAV system in MuJoCo MJX (`uavland_jax.arm.sweep_columns`), and the joint-torque
   peaks `tau_peak`, `tau_peak_1` .. `tau_peak_7` [N m]. The `level` column tells the two apart.

@@ -12,8 +12,7 @@ Layout (every table is optional; `name` and `controller` are required)::
     tol = 0.01                      # m, switching radius / settle radius
     # r0 = [0.6, 0.0, 0.5]; setpoints = [[1.0, 0.0, 0.5], ...]   (default: Scenario.default())
     euler0_deg = [0.0, 0.0, 0.0]    # deg, initial UAV attitude (phi, theta, psi); nonzero excites the
-                                    # rotational modes (needed to tune decoupling's rotational poles;
-                                    # hinge level only: not with eval.mjx)
+                                    # rotational modes (needed to tune decoupling's rotational poles)
 
     [poles]                         # parametrisation (uavland_jax.tuning.parametrize)
     axes = ["x", "y", "z", "psi"]   # tuned axes (default all); the others keep the paper's poles
@@ -222,9 +221,6 @@ class TuneConfig(_Model):
         if bad:
             raise ValueError(f"plant: unknown field(s) {bad}; fields are {field_names()}")
         self.parametrization()  # layout / bounds / axes errors surface here
-        if self.eval.mjx and any(v != 0 for v in self.scenario.euler0_deg):
-            raise ValueError("eval.mjx: the MJX level starts the UAV upright; expected scenario.euler0_deg = [0, 0, 0] "
-                             f"with eval.mjx = true, found {list(self.scenario.euler0_deg)}")
         return self
 
     # ---- the library objects this config names
