@@ -27,7 +27,9 @@ from uavland_jax.sweep.sampling import DesignSpace
 pytestmark = pytest.mark.slow
 
 EXAMPLE = Path(__file__).resolve().parent.parent / "sweeps" / "mjx_check.toml"
-SCENARIO = {"timeout": 1.0, "scale": 0.05, "tol": 0.01}  # as the example: 4 s horizon, 2 cm moves
+# As the example (4 s horizon, 2 cm moves), with the UAV starting yawed by 5 deg (Scenario.euler0),
+# so that the per-design scenario path carries a nonzero initial attitude.
+SCENARIO = {"timeout": 1.0, "scale": 0.05, "tol": 0.01, "psi0_deg": 5.0}
 # Three designs (the example's chunk shape, so both share one MJX compilation) of the model-free
 # controller (its design compiles fastest). f = 0.5 puts k_theta below m g l: criterion (12) fails,
 # the UAV's attitude loop is unstable, and the model-free design (which ignores the UAV) is ok
@@ -89,7 +91,8 @@ def test_metrics_equal_arm_rollout(results):
     plant = Plant.ardrone(k_theta=jnp.asarray(results["k_theta"].to_numpy()[:2]))
     outer = from_design("model_free", design(plant, "model_free"))
     r0 = np.asarray(Scenario.default().r0)
-    scenario = Scenario.create(r0, r0 + 0.05 * (np.asarray(Scenario.default().setpoints) - r0), 1.0, 0.01)
+    scenario = Scenario.create(r0, r0 + 0.05 * (np.asarray(Scenario.default().setpoints) - r0), 1.0, 0.01,
+                               euler0=(0.0, 0.0, np.radians(5.0)))
     metrics, _ = rollout(plant, outer, scenario=scenario, batch="map")
     for k in range(2):
         row = results.loc[k]
@@ -157,7 +160,7 @@ def test_dry_run(results, tmp_path):
     path.write_text(
         'name = "mjx-test"\ncontrollers = ["model_free"]\nlevels = ["mjx"]\n'
         '[plant]\nk_theta = "f * m * g * l"\n[params]\nf = { values = [2.4, 0.5, 2.8] }\n'
-        '[scenario]\ntimeout = 1.0\nscale = 0.05\ntol = 0.01\n'
+        '[scenario]\ntimeout = 1.0\nscale = 0.05\ntol = 0.01\npsi0_deg = 5.0\n'
     )
     assert load_config(path).hash() == parse(CONFIG).hash()
     prefix = ["sweep"] if len(app.registered_commands) + len(app.registered_groups) > 1 else []
