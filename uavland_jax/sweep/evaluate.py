@@ -44,7 +44,7 @@ import jax.numpy as jnp
 
 from uavland_jax.placement import Reason
 from uavland_jax.plant import Plant, field_names
-from uavland_jax.sweep.config import ConfigError
+from uavland_jax.sweep.config import ATTITUDE_PARAMS, ConfigError
 from uavland_jax.sweep.sampling import DesignSpace, valid_mask
 
 # status codes: first `uavland_jax.placement.Reason` (same numbers), then the sweep's own.
@@ -282,8 +282,7 @@ def scenario_of(space: DesignSpace, params: dict[str, jax.Array]) -> Any:
         setpoints=r0 + scale[..., None, None] * (sp - r0),
         timeout=params.get("timeout", jnp.full(shape, DEFAULT_TIMEOUT)),
         tol=params.get("tol", jnp.full(shape, DEFAULT_TOL)),
-        euler0=jnp.deg2rad(jnp.stack([params.get(k, jnp.zeros(shape)) for k in ("phi0_deg", "theta0_deg", "psi0_deg")],
-                                     axis=-1)),
+        euler0=jnp.deg2rad(jnp.stack([params.get(k, jnp.zeros(shape)) for k in ATTITUDE_PARAMS], axis=-1)),
     )
     return scenario
 
