@@ -31,7 +31,9 @@ from uavland_jax.placement import (
     Reason,
     acker,
     decoupling_gain,
+    decoupling_K,
     place,
+    placement_pallas,
 )
 from uavland_jax.plant import Plant
 
@@ -103,8 +105,12 @@ class Design:
         return jnp.min(alphas, axis=0)
 
 
-@functools.partial(jax.jit, static_argnames=("controller", "model"))
-def design(plant: Plant, controller: str, poles: dict | None = None, model: str = "paper") -> Design:
+BACKENDS = ("xla", "pallas")
+
+
+@functools.partial(jax.jit, static_argnames=("controller", "model", "backend"))
+def design(plant: Plant, controller: str, poles: dict | None = None, model: str = "paper",
+           backend: str = "xla") -> Design:
     """Design one of the three controllers for a (batch of) plants, Section III.
 
     Model-free K1 and the coupled K2, K3, K4 by Ackermann; decoupling K_x, K_y by the closed form
@@ -117,6 +123,10 @@ def design(plant: Plant, controller: str, poles: dict | None = None, model: str 
       poles: axis -> (..., n) requested poles; missing axes take the paper's (`PAPER_POLES`).
         Batch dims broadcast with the plant's.
       model: "paper" (the paper's linear models) or "exact" (the hinged dynamics' Jacobians).
+      backend: "xla" (jnp on batches of matrices, every device) or "pallas" (Ackermann and the
+        diagnostics as one fused kernel per block of designs, `placement.kernel`; for the GPU, where
+        it is faster; elsewhere Pallas' interpreter runs it, slowly). Same results to rounding.
+        The exact model's Roppenecker design (decoupling x, y) stays on XLA.
 
     Returns:
       Design; `design(Plant.ardrone(), c)` is the paper's design of controller c.
@@ -125,7 +135,9 @@ def design(plant: Plant, controller: str, poles: dict | None = None, model: str 
     """
     _check("controller", controller, CONTROLLERS)
     _check("model", model, MODELS)
+    _check("backend", backend, BACKENDS)
     requested = default_poles(controller)
+    _acker = placement_pallas if backend == "pallas" else acker
     for ax, p in (poles or {}).items():
         if ax not in requested:
             raise ValueError(f"poles: controller {controller!r} has axes {tuple(requested)}, found {ax!r}")
@@ -141,21 +153,24 @@ def design(plant: Plant, controller: str, poles: dict | None = None, model: str 
         for ax in ("x", "y", "z"):
             lam = requested[ax]
             lam = jnp.broadcast_to(lam, (*jnp.broadcast_shapes(plant.batch_shape, lam.shape[:-1]), 3))
-            placements[ax] = acker(A, B, lam)
+            placements[ax] = _acker(A, B, lam)
     elif controller == "coupled":
         for ax in ("x", "y", "z"):
             A, B = coupled_model(plant, ax, model)
-            placements[ax] = acker(A, B, requested[ax])
+            placements[ax] = _acker(A, B, requested[ax])
     else:
         for ax in ("x", "y"):
-            if model == "paper":
+            if model == "paper" and backend == "pallas":
+                A, B = decoupling_model(plant, ax, model)
+                placements[ax] = placement_pallas(A, B, requested[ax], K=decoupling_K(plant, requested[ax], ax))
+            elif model == "paper":
                 placements[ax] = decoupling_gain(plant, requested[ax], ax)
             else:
                 A, B = decoupling_model(plant, ax, model)
                 placements[ax] = place(A, B, requested[ax], PAPER_ZERO_STATES)
         for ax in ("z", "psi"):
             A, B = decoupling_model(plant, ax, model)
-            placements[ax] = acker(A, B, requested[ax])
+            placements[ax] = _acker(A, B, requested[ax])
     return Design(placements=placements, controller=controller, model=model)
 
 

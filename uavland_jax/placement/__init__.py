@@ -1,7 +1,7 @@
 """Pole placement: one algorithm per module, all returning a `Placement` with diagnostics."""
 
 from uavland_jax.placement.acker import acker
-from uavland_jax.placement.decoupling import decoupling_gain
+from uavland_jax.placement.decoupling import decoupling_gain, decoupling_K
 from uavland_jax.placement.diagnostics import (
     CONJ_TOL,
     CTRB_TOL,
@@ -13,6 +13,7 @@ from uavland_jax.placement.diagnostics import (
     diagnose,
     reason_names,
 )
+from uavland_jax.placement.kernel import placement_pallas
 from uavland_jax.placement.roppenecker import PAPER_ZERO_STATES, place
 
 __all__ = [
@@ -25,8 +26,10 @@ __all__ = [
     "acker",
     "ctrb_matrix",
     "ctrb_measure",
+    "decoupling_K",
     "decoupling_gain",
     "diagnose",
     "place",
+    "placement_pallas",
     "reason_names",
 ]

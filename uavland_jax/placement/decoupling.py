@@ -11,6 +11,15 @@ from uavland_jax.plant import Plant
 
 
 def decoupling_gain(plant: Plant, poles: jax.Array, axis: str) -> Placement:
+    """K_x by eq. (38), or K_y derived the same way, with its diagnostics on the paper's model (33).
+
+    See `decoupling_K` for the gain; returns `diagnose(A*, B*, K, poles)`.
+    """
+    A, B = decoupling_model(plant, axis)
+    return diagnose(A, B, decoupling_K(plant, poles, axis), poles)
+
+
+def decoupling_K(plant: Plant, poles: jax.Array, axis: str) -> jax.Array:
     """K_x by eq. (38), or K_y derived the same way, on the paper's model (33).
 
     a, b, c (from lam_3, lam_4, lam_5) shape the translational block (r_dot, r, int r~) and d, e, f
@@ -23,8 +32,8 @@ def decoupling_gain(plant: Plant, poles: jax.Array, axis: str) -> Placement:
       axis: "x" or "y".
 
     Returns:
-      Placement with K (..., 2, 6) for states (r_dot, r, w, angle, int r~, int angle~) and inputs
-      (r_ddot_EE, d_tau_att); diagnostics against the paper's model.
+      K (..., 2, 6) for states (r_dot, r, w, angle, int r~, int angle~) and inputs
+      (r_ddot_EE, d_tau_att).
     """
     _check("axis", axis, ("x", "y"))
     lam = jnp.asarray(poles, dtype=jnp.complex128)
@@ -44,9 +53,7 @@ def decoupling_gain(plant: Plant, poles: jax.Array, axis: str) -> Placement:
         s = -1.0
     zero = jnp.zeros_like(a * J)
     # eq. (38) (transposed there); y: the signs of g and of the m l terms flip with (24)
-    K = matrix([
+    return matrix([
         [-a, b, zero, s * g, c, zero],
         [-s * ml * a, s * ml * b, -k_w - J * d, -k + 2.0 * mgl + J * e, s * ml * c, J * f],
     ])
-    A, B = decoupling_model(plant, axis)
-    return diagnose(A, B, K, lam)

@@ -1,0 +1,87 @@
+"""Benchmark: the gain design with diagnostics, XLA path against the fused Pallas kernel.
+
+`design(plant, c, backend="xla")` and `design(plant, c, backend="pallas")` for the three
+controllers on random plants (bench_design.random_plants), float64. Rules as bench_design:
+warm-up excluded (its time is reported as compile), median of repeats, block_until_ready, and the
+two results compared in the same run: the largest relative difference of K over the designs that
+are ok in both (scaled by the largest |K| of the design), and the share of designs whose `reason`
+differs (borderline designs near POLE_TOL or CTRB_TOL can flip; a larger share is an error).
+
+    python benchmarks/bench_kernel.py --sizes 1000000 10000000 --repeats 3 --out kernel.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+from bench_design import random_plants, timed  # noqa: E402
+
+import uavland_jax as ul  # noqa: E402
+
+
+def compare(a: ul.Design, b: ul.Design) -> tuple[float, float]:
+    """(max relative K difference over designs ok in both, share of designs whose reason differs)."""
+    worst, flips, n = 0.0, 0, 0
+    for ax in a.placements:
+        pa, pb = a.placements[ax], b.placements[ax]
+        ok = np.asarray(pa.ok & pb.ok).reshape(-1)
+        Ka = np.asarray(pa.K).reshape(ok.size, -1)[ok]
+        Kb = np.asarray(pb.K).reshape(ok.size, -1)[ok]
+        if Ka.size:
+            scale = np.max(np.abs(Ka), axis=1, keepdims=True)
+            worst = max(worst, float(np.max(np.abs(Ka - Kb) / scale)))
+        flips += int(np.sum(np.asarray(pa.reason) != np.asarray(pb.reason)))
+        n += ok.size
+    return worst, flips / n
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 10000])
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--controllers", nargs="+", default=list(ul.CONTROLLERS))
+    ap.add_argument("--out", default=None)
+    args = ap.parse_args()
+    jax.config.update("jax_enable_x64", True)
+    dev = jax.devices()[0]
+    print(f"device: {getattr(dev, 'device_kind', dev.platform)}; jax {jax.__version__}; float64", flush=True)
+    rows = []
+    for n in args.sizes:
+        plant = jax.device_put(random_plants(n))
+        for c in args.controllers:
+            row = dict(controller=c, designs=n)
+            outs = {}
+            for backend in ("xla", "pallas"):
+                fn = jax.jit(lambda p, c=c, b=backend: ul.design(p, c, backend=b))
+                t0 = time.perf_counter()
+                try:
+                    t, compile_s, outs[backend] = timed(fn, plant, repeats=args.repeats)
+                except Exception as e:  # report and go on: a failed lowering is a result too
+                    print(f"{n:>10} {c:<11} {backend:<6} failed after {time.perf_counter() - t0:.1f} s: "
+                          f"{type(e).__name__}: {str(e)[:300]}", flush=True)
+                    row[f"{backend}_error"] = f"{type(e).__name__}: {str(e)[:300]}"
+                    continue
+                row[f"{backend}_s"], row[f"{backend}_compile_s"] = t, compile_s
+                print(f"{n:>10} {c:<11} {backend:<6} {t * 1e3:10.2f} ms  {n / t:10.3g} designs/s  "
+                      f"compile {compile_s:.1f} s", flush=True)
+            if len(outs) == 2:
+                row["K_rel_diff"], row["reason_flips"] = compare(outs["xla"], outs["pallas"])
+                row["speedup"] = row["xla_s"] / row["pallas_s"]
+                print(f"{n:>10} {c:<11} pallas/xla speedup {row['speedup']:.2f}x; K rel diff "
+                      f"{row['K_rel_diff']:.1e}; reason differs for {row['reason_flips']:.1e} of designs",
+                      flush=True)
+            rows.append(row)
+            if args.out:  # after every case, so a run cut off keeps what it finished
+                Path(args.out).write_text(json.dumps(dict(device=str(dev), jax=jax.__version__, rows=rows), indent=1))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,112 @@
+"""The fused Pallas placement kernel against the XLA path and python-control (Pallas interpreter on CPU)."""
+
+import control
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import uavland_jax as ul
+from uavland_jax.models import model_free_model
+from uavland_jax.placement import POLE_TOL, Reason, acker, diagnose, placement_pallas
+
+P = ul.Plant.ardrone()
+
+
+def _random_systems(n, count, seed):
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(count, n, n))
+    B = rng.normal(size=(count, n, 1))
+    re = -rng.uniform(0.5, 5, (count, n))
+    poles = re.astype(complex)
+    poles[:, 0] = re[:, 0] + 2j  # one complex pair
+    poles[:, 1] = re[:, 0] - 2j
+    return A, B, poles
+
+
+@pytest.mark.parametrize("n", [3, 6])
+def test_kernel_acker_against_python_control_and_xla(n):
+    A, B, poles = _random_systems(n, 40, seed=n)
+    got = placement_pallas(jnp.asarray(A), jnp.asarray(B), jnp.asarray(poles))
+    ref = acker(jnp.asarray(A), jnp.asarray(B), jnp.asarray(poles))
+    assert got.K.shape == ref.K.shape == (40, 1, n)
+    for i in range(40):
+        pc = np.atleast_2d(control.acker(A[i], B[i], poles[i]))
+        # random O(1) systems (cond(ctrb) up to ~1e4), as test_placement's acker test
+        np.testing.assert_allclose(got.K[i], pc, rtol=1e-7, atol=1e-9 * np.abs(pc).max())
+    np.testing.assert_allclose(got.K, ref.K, rtol=1e-9, atol=1e-11 * float(jnp.max(jnp.abs(ref.K))))
+    np.testing.assert_allclose(got.coeffs_requested, ref.coeffs_requested, rtol=1e-14)
+    np.testing.assert_allclose(got.ctrb, ref.ctrb, rtol=1e-6)
+    # the achieved polynomial amplifies K's rounding by cond(ctrb) (and Faddeev-LeVerrier's own):
+    # where that is moderate, both land on the requested polynomial far inside POLE_TOL
+    well = np.asarray(ref.ctrb) > 1e-3
+    assert well.sum() >= 10, well.sum()
+    np.testing.assert_allclose(got.coeffs_achieved[well], ref.coeffs_achieved[well], rtol=1e-5)
+    assert float(jnp.max(got.pole_error[well])) < 0.1 * POLE_TOL
+    assert float(jnp.max(ref.pole_error[well])) < 0.1 * POLE_TOL
+    np.testing.assert_allclose(got.alpha[well], ref.alpha[well], rtol=1e-5)  # distinct poles
+    np.testing.assert_array_equal(got.reason[well], ref.reason[well])
+    np.testing.assert_array_equal(got.stable, ref.stable)
+    assert bool(jnp.all(got.ok[well]))
+
+
+def test_kernel_flags_what_the_xla_path_flags():
+    # uncontrollable, non-conjugate, unstable request, fine: one batch of the 3-state model
+    A_mf, B_mf = model_free_model()
+    A_unc = jnp.diag(jnp.array([-1.0, -2.0, -3.0]))
+    B_unc = jnp.array([[1.0], [1.0], [0.0]])
+    A = jnp.stack([A_unc, A_mf, A_mf, A_mf])
+    B = jnp.stack([B_unc, B_mf, B_mf, B_mf])
+    poles = jnp.array([[-4, -5, -6], [-1 + 1j, -2, -3], [1, -4, -5], [-3, -4, -5]], dtype=jnp.complex128)
+    got = placement_pallas(A, B, poles)
+    ref = acker(A, B, poles)
+    assert int(got.reason[0]) in (Reason.UNCONTROLLABLE, Reason.NONFINITE)
+    assert [int(r) for r in got.reason[1:]] == [Reason.BAD_POLES, Reason.UNSTABLE, Reason.OK]
+    np.testing.assert_array_equal(got.reason[1:], ref.reason[1:])
+    assert float(got.pole_error[2]) < POLE_TOL
+    np.testing.assert_allclose(got.alpha[2:], [-1.0, 3.0], atol=1e-8)
+
+
+def test_kernel_diagnoses_a_given_multi_input_gain():
+    A, B = ul.models.decoupling_model(P, "x")
+    poles = jnp.array([-3.5 + 9j, -3.5 - 9j, -3, -4, -5, -5])
+    K = ul.placement.decoupling_K(P, poles, "x")
+    got = placement_pallas(A, B, poles, K=K)
+    ref = diagnose(A, B, K, poles)
+    assert got.K.shape == (2, 6) and bool(got.ok) and bool(ref.ok)
+    np.testing.assert_allclose(got.coeffs_achieved, ref.coeffs_achieved, rtol=1e-10)
+    np.testing.assert_allclose(got.ctrb, ref.ctrb, rtol=1e-3)  # cond(gram) ~ 1e8: ctrb to ~1e-8 abs
+    np.testing.assert_allclose(got.alpha, ref.alpha, rtol=1e-6)
+    np.testing.assert_allclose(got.alpha, 3.0, rtol=1e-9)
+
+
+@pytest.mark.parametrize("controller", ul.CONTROLLERS)
+def test_design_backends_agree_on_a_plant_batch(controller):
+    rng = np.random.default_rng(7)
+    n = 100
+    plant = ul.Plant.ardrone(m=rng.uniform(0.3, 1.0, n), l=rng.uniform(0.02, 0.15, n),
+                             k_theta=rng.uniform(0.5, 2.0, n), k_phi=rng.uniform(0.5, 2.0, n))
+    a = ul.design(plant, controller)
+    b = ul.design(plant, controller, backend="pallas")
+    assert set(a.placements) == set(b.placements)
+    for ax, pa in a.placements.items():
+        pb = b.placements[ax]
+        for f in pa._fields:  # the XLA path leaves plant-independent fields unbatched (model-free ctrb)
+            assert np.broadcast_shapes(getattr(pa, f).shape, getattr(pb, f).shape) == getattr(pb, f).shape, (ax, f)
+        both = np.asarray(pa.ok & pb.ok)
+        assert both.mean() > 0.5, (ax, both.mean())
+        Ka, Kb = np.asarray(pa.K)[both], np.asarray(pb.K)[both]
+        scale = np.abs(Ka).max(axis=(-2, -1), keepdims=True)
+        np.testing.assert_allclose(Ka / scale, Kb / scale, atol=1e-8, err_msg=ax)
+        # a design may flip only where it sits at a threshold: pole error within 100x of POLE_TOL
+        flip = np.asarray(pa.reason != pb.reason)
+        def near(e):
+            return (np.asarray(e) > POLE_TOL / 100) & (np.asarray(e) < POLE_TOL * 100)
+
+        border = near(pa.pole_error) | near(pb.pole_error)
+        assert not np.any(flip & ~border), (ax, np.nonzero(flip & ~border))
+    np.testing.assert_array_equal(a.ok[:1], b.ok[:1])
+
+
+def test_design_backend_is_validated():
+    with pytest.raises(ValueError, match="backend"):
+        ul.design(P, "coupled", backend="cuda")

@@ -1,0 +1,280 @@
+"""Ackermann's formula and the placement diagnostics as one fused Pallas kernel per design block.
+
+Why: the XLA path (`acker`, `diagnose`) is written on `(..., n, n)` arrays; on a GPU XLA runs it
+as tens of kernels (each small product, elimination step and reduction its own), each reading and
+writing the whole batch of matrices, so the coupled design reached ~1.9e7 designs/s on an H100
+(reports/benchmarks.md) where its arithmetic allows orders of magnitude more. Here every design is
+a lane of a `(BLOCK,)` vector and every matrix entry its own vector, unrolled over the static
+sizes; one kernel reads the model entries and poles and writes the gain and diagnostics, with no
+intermediate in memory. (The same unrolled code handed to XLA compiled for minutes on the GPU,
+see reports/benchmarks.md; Triton compiles one kernel.)
+
+Same algorithms as `placement.acker` / `placement.diagnose` (Ackermann with Gauss-Jordan and
+partial pivoting, Faddeev-LeVerrier, row-normalised controllability measure, Routh-Hurwitz with a
+bisected decay rate), so the results agree to rounding (tested against the XLA path and
+python-control). One difference in the order of operations: K = q^T phi(A) is evaluated by Horner
+on the row vector q^T (n vector-matrix products) rather than on the matrix phi(A).
+
+On the CPU the kernel runs in Pallas' interpreter (slow; for tests); `backend="xla"` stays the
+CPU default (`controllers.design`).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import jax
+import jax.numpy as jnp
+from jax.experimental import pallas as pl
+
+from uavland_jax.placement.diagnostics import CONJ_TOL, CTRB_TOL, POLE_TOL, Placement, Reason
+from uavland_jax.stability import _is_hurwitz_columns, _taylor_shift_columns
+
+BLOCK = 128  # designs per kernel instance (one per GPU thread with 4 warps)
+BISECTION = 60  # as `stability.hurwitz`
+
+Vec = jax.Array  # (BLOCK,) one scalar per design
+Mat = list[list[Vec]]
+
+
+# ---------------------------------------------------------------- unrolled algorithms on lanes
+
+
+def _max(xs: list[Vec]) -> Vec:
+    return functools.reduce(jnp.maximum, xs)
+
+
+def _all(xs: list[Vec]) -> Vec:
+    return functools.reduce(jnp.logical_and, xs)
+
+
+def _matvec(A: Mat, x: list[Vec]) -> list[Vec]:
+    return [sum(A[i][k] * x[k] for k in range(len(x))) for i in range(len(A))]
+
+
+def _matmul(A: Mat, B: Mat) -> Mat:
+    inner = len(B)
+    return [[sum(A[i][k] * B[k][j] for k in range(inner)) for j in range(len(B[0]))] for i in range(len(A))]
+
+
+def _solve(M: Mat, R: Mat) -> Mat:
+    """Gauss-Jordan with partial pivoting on [M | R], as `linalg.solve` (first maximal pivot)."""
+    n = len(M)
+    W = [list(M[i]) + list(R[i]) for i in range(n)]
+    for j in range(n):
+        p = jnp.full_like(W[j][j], j, dtype=jnp.int32)
+        best = jnp.abs(W[j][j])
+        for r in range(j + 1, n):
+            better = jnp.abs(W[r][j]) > best
+            p = jnp.where(better, r, p)
+            best = jnp.where(better, jnp.abs(W[r][j]), best)
+        row_j = W[j]
+        row_p = list(row_j)
+        for r in range(j + 1, n):
+            is_r = p == r
+            row_p = [jnp.where(is_r, a, b) for a, b in zip(W[r], row_p, strict=True)]
+            W[r] = [jnp.where(is_r, a, b) for a, b in zip(row_j, W[r], strict=True)]
+        pivot = [x / row_p[j] for x in row_p]
+        W = [pivot if r == j else [a - W[r][j] * b for a, b in zip(W[r], pivot, strict=True)] for r in range(n)]
+    return [row[n:] for row in W]
+
+
+def _poly_from_roots(re: list[Vec], im: list[Vec]) -> tuple[list[Vec], Vec]:
+    """Real monic coefficients of prod (s - lam_i) and the conjugation asymmetry, as `real_poly_from_roots`."""
+    zero = jnp.zeros_like(re[0])
+    cr, ci = [zero + 1.0], [zero]
+    for lr, li in zip(re, im, strict=True):
+        nr, ni = [], []
+        for k in range(len(cr) + 1):
+            ar, ai = (cr[k], ci[k]) if k < len(cr) else (zero, zero)
+            br, bi = (cr[k - 1] * lr - ci[k - 1] * li, cr[k - 1] * li + ci[k - 1] * lr) if k else (zero, zero)
+            nr.append(ar - br)
+            ni.append(ai - bi)
+        cr, ci = nr, ni
+    asym = _max([jnp.abs(x) for x in ci]) / _max([jnp.sqrt(a * a + b * b) for a, b in zip(cr, ci, strict=True)])
+    return cr, asym
+
+
+def _charpoly(A: Mat) -> list[Vec]:
+    """Faddeev-LeVerrier, as `stability.charpoly`."""
+    n = len(A)
+    zero = jnp.zeros_like(A[0][0])
+    c = [zero + 1.0]
+    M = [[zero] * n for _ in range(n)]
+    for k in range(1, n + 1):
+        AM = _matmul(A, M)
+        M = [[AM[i][j] + c[-1] if i == j else AM[i][j] for j in range(n)] for i in range(n)]
+        c.append(-sum(A[i][j] * M[j][i] for i in range(n) for j in range(n)) / k)
+    return c
+
+
+def _ctrb_measure(A: Mat, B: Mat) -> Vec:
+    """As `diagnostics.ctrb_measure`: 1 / cond_F of the row-normalised controllability matrix."""
+    n, p = len(B), len(B[0])
+    cols = [[B[i][j] for i in range(n)] for j in range(p)]
+    for _ in range(n - 1):
+        cols += [_matvec(A, col) for col in cols[-p:]]
+    C = [[col[i] for col in cols] for i in range(n)]
+    rows = [jnp.sqrt(sum(x * x for x in row)) for row in C]
+    Cn = [[x / jnp.where(r > 0, r, 1.0) for x in row] for row, r in zip(C, rows, strict=True)]
+    eye = [[jnp.ones_like(rows[0]) if i == j else jnp.zeros_like(rows[0]) for j in range(n)] for i in range(n)]
+
+    def frob(X):
+        return jnp.sqrt(sum(x * x for row in X for x in row))
+
+    if p == 1:
+        cond = math.sqrt(n) * frob(_solve(Cn, eye))
+    else:
+        gram = [[sum(a * b for a, b in zip(Cn[i], Cn[j], strict=True)) for j in range(n)] for i in range(n)]
+        cond = jnp.sqrt(frob(gram) * frob(_solve(gram, eye)))
+    measure = 1.0 / cond
+    return jnp.where(jnp.isfinite(measure) & _all([r > 0 for r in rows]), measure, 0.0)
+
+
+def _hurwitz(c: list[Vec]) -> tuple[Vec, Vec]:
+    """As `stability.hurwitz`: (stable, alpha)."""
+    stable = _is_hurwitz_columns(c)
+    R = 1.0 + _max([jnp.abs(ck / c[0]) for ck in c[1:]])
+    finite = _all([jnp.isfinite(ck) for ck in c]) & jnp.isfinite(R)
+    R = jnp.where(finite, R, 1.0)
+    safe = [jnp.where(finite, ck, 1.0) for ck in c]
+
+    def step(_, bounds):
+        lo, hi = bounds
+        mid = 0.5 * (lo + hi)
+        ok = _is_hurwitz_columns(_taylor_shift_columns(safe, mid))
+        return jnp.where(ok, mid, lo), jnp.where(ok, hi, mid)
+
+    lo, hi = jax.lax.fori_loop(0, BISECTION, step, (-R, R))
+    return stable, jnp.where(finite, 0.5 * (lo + hi), jnp.nan)
+
+
+def placement_lanes(A: Mat, B: Mat, re: list[Vec], im: list[Vec], K: Mat | None = None) -> dict[str, object]:
+    """Ackermann (if K is None, single input) and the diagnostics, on per-entry lane vectors.
+
+    Returns a dict of the `Placement` fields: K as a p x n nested list, coefficient lists, and
+    (BLOCK,) vectors for the scalars (`ok`, `stable` as bool, `reason` int32).
+    """
+    n, p = len(A), len(B[0])
+    requested, asym = _poly_from_roots(re, im)
+    if K is None:
+        if p != 1:
+            raise ValueError(f"Ackermann's formula needs a single input, found {p}")
+        cols = [[B[i][0] for i in range(n)]]
+        for _ in range(n - 1):
+            cols.append(_matvec(A, cols[-1]))
+        zero = jnp.zeros_like(re[0])
+        # C^T q = e_n: row k of C^T is the k-th column of C
+        q = [x[0] for x in _solve(cols, [[zero] for _ in range(n - 1)] + [[zero + 1.0]])]
+        r = [requested[0] * x for x in q]  # Horner on the row vector: r <- r A + c_k q
+        for k in range(1, n + 1):
+            r = [sum(r[i] * A[i][j] for i in range(n)) + requested[k] * q[j] for j in range(n)]
+        K = [r]
+    Acl = [[A[i][j] - sum(B[i][u] * K[u][j] for u in range(p)) for j in range(n)] for i in range(n)]
+    achieved = _charpoly(Acl)
+    rho = _max([jnp.sqrt(a * a + b * b) for a, b in zip(re, im, strict=True)])
+    rho = jnp.where(rho > 0, rho, 1.0)
+    scale, scales = jnp.ones_like(rho), []
+    for _ in range(n + 1):
+        scales.append(scale)
+        scale = scale / rho
+    err = _max([jnp.abs(a - b) * s for a, b, s in zip(achieved, requested, scales, strict=True)]) / _max(
+        [jnp.abs(b) * s for b, s in zip(requested, scales, strict=True)])
+    ctrb = _ctrb_measure(A, B)
+    stable, alpha = _hurwitz(achieved)
+    finite = _all([jnp.isfinite(x) for row in K for x in row] + [jnp.isfinite(x) for x in achieved])
+    checks = [
+        (~finite, Reason.NONFINITE),
+        (asym > CONJ_TOL, Reason.BAD_POLES),
+        (ctrb < CTRB_TOL, Reason.UNCONTROLLABLE),
+        (~(err < POLE_TOL), Reason.POLE_ERROR),
+        (~stable, Reason.UNSTABLE),
+    ]
+    reason = jnp.zeros(err.shape, dtype=jnp.int32)
+    for failed, code in reversed(checks):
+        reason = jnp.where(failed, jnp.int32(code), reason)
+    return dict(K=K, coeffs_requested=requested, coeffs_achieved=achieved, pole_error=err, ctrb=ctrb,
+                alpha=alpha, stable=stable, reason=reason)
+
+
+# ---------------------------------------------------------------- the Pallas wrapper
+
+
+def _kernel(n: int, p: int, given_K: bool, *refs):
+    n_in = n * n + n * p + 2 * n + (p * n if given_K else 0)
+    ins, outs = refs[:n_in], refs[n_in:]
+    vals = [r[...] for r in ins]
+    it = iter(vals)
+    A = [[next(it) for _ in range(n)] for _ in range(n)]
+    B = [[next(it) for _ in range(p)] for _ in range(n)]
+    re = [next(it) for _ in range(n)]
+    im = [next(it) for _ in range(n)]
+    K = [[next(it) for _ in range(n)] for _ in range(p)] if given_K else None
+    res = placement_lanes(A, B, re, im, K)
+    flat = [x for row in res["K"] for x in row] if not given_K else []
+    flat += res["coeffs_requested"] + res["coeffs_achieved"]
+    flat += [res["pole_error"], res["ctrb"], res["alpha"]]
+    flat += [res["stable"].astype(jnp.int32), res["reason"]]
+    for ref, val in zip(outs, flat, strict=True):
+        ref[...] = val
+
+
+def _lanes(x: jax.Array, batch: tuple[int, ...], trailing: int, size: int) -> list[jax.Array]:
+    """Entries of (..., *trailing) as padded flat (size,) arrays, C order of the trailing axes."""
+    x = jnp.broadcast_to(x, (*batch, *x.shape[x.ndim - trailing:]))
+    x = x.reshape(math.prod(batch), -1)
+    N = x.shape[0]
+    x = jnp.pad(x, ((0, size - N), (0, 0)), constant_values=1.0)
+    return [x[:, k] for k in range(x.shape[1])]
+
+
+def placement_pallas(A: jax.Array, B: jax.Array, poles: jax.Array, K: jax.Array | None = None,
+                     interpret: bool | None = None) -> Placement:
+    """`acker(A, B, poles)` (K None) or `diagnose(A, B, K, poles)` as one Pallas kernel.
+
+    Args:
+      A: (..., n, n); B: (..., n, p) (p = 1 for Ackermann); poles: (..., n) real or complex;
+        K: optional (..., p, n) gain to diagnose. Batch dims broadcast.
+      interpret: run Pallas' interpreter (default: on any backend but the GPU).
+
+    Returns:
+      Placement, float64, equal to the XLA path's to rounding.
+    """
+    A = jnp.asarray(A, jnp.float64)
+    B = jnp.asarray(B, jnp.float64)
+    poles = jnp.asarray(poles)
+    n, p = A.shape[-1], B.shape[-1]
+    shapes = [A.shape[:-2], B.shape[:-2], poles.shape[:-1]] + ([jnp.shape(K)[:-2]] if K is not None else [])
+    batch = jnp.broadcast_shapes(*shapes)
+    N = math.prod(batch)
+    size = max(BLOCK, -(-N // BLOCK) * BLOCK)
+    ins = _lanes(A, batch, 2, size) + _lanes(B, batch, 2, size)
+    ins += _lanes(jnp.real(poles).astype(jnp.float64), batch, 1, size)
+    ins += _lanes(jnp.imag(poles).astype(jnp.float64), batch, 1, size)
+    if K is not None:
+        ins += _lanes(jnp.asarray(K, jnp.float64), batch, 2, size)
+    f64 = jax.ShapeDtypeStruct((size,), jnp.float64)
+    i32 = jax.ShapeDtypeStruct((size,), jnp.int32)
+    out_shape = ([f64] * n if K is None else []) + [f64] * (2 * (n + 1) + 3) + [i32, i32]
+    if interpret is None:
+        interpret = jax.default_backend() != "gpu"
+    spec = pl.BlockSpec((BLOCK,), lambda i: (i,))
+    outs = pl.pallas_call(
+        functools.partial(_kernel, n, p, K is not None), out_shape=out_shape, grid=(size // BLOCK,),
+        in_specs=[spec] * len(ins), out_specs=[spec] * len(out_shape), interpret=interpret,
+        name=f"placement_n{n}_p{p}",
+    )(*ins)
+    outs = [o[:N].reshape(batch) for o in outs]
+    if K is None:
+        K = jnp.stack(outs[:n], axis=-1)[..., None, :]
+        outs = outs[n:]
+    else:
+        K = jnp.broadcast_to(jnp.asarray(K, jnp.float64), (*batch, p, n))
+    req = jnp.stack(outs[: n + 1], axis=-1)
+    ach = jnp.stack(outs[n + 1: 2 * n + 2], axis=-1)
+    err, ctrb, alpha, stable, reason = outs[2 * n + 2:]
+    return Placement(K=K, coeffs_requested=req, coeffs_achieved=ach, pole_error=err, ctrb=ctrb,
+                     alpha=alpha, stable=stable.astype(bool), ok=reason == Reason.OK, reason=reason)
+
+__all__ = ["BLOCK", "placement_lanes", "placement_pallas"]
