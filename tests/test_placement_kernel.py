@@ -1,6 +1,9 @@
 """The fused Pallas placement kernel against the XLA path and python-control (Pallas interpreter on CPU)."""
 
+import functools
+
 import control
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -110,3 +113,16 @@ def test_design_backends_agree_on_a_plant_batch(controller):
 def test_design_backend_is_validated():
     with pytest.raises(ValueError, match="backend"):
         ul.design(P, "coupled", backend="cuda")
+
+
+@pytest.mark.parametrize("controller", ul.CONTROLLERS)
+def test_design_kernel_lowers_for_cuda_through_triton(controller, monkeypatch):
+    # lowering needs no GPU: this catches an op without a Triton rule (or Mosaic GPU picked instead,
+    # whose copies have no float64) before a GPU run does
+    monkeypatch.setattr(ul.controllers, "placement_pallas", functools.partial(placement_pallas, interpret=False))
+    plant = ul.Plant.ardrone(l=np.linspace(0.05, 0.2, 300))
+    # the undecorated design, so no CPU trace from the jit cache is reused
+    traced = jax.jit(lambda p: ul.controllers.design.__wrapped__(p, controller, backend="pallas")).trace(plant)
+    text = traced.lower(lowering_platforms=("cuda",)).as_text()
+    n_kernels = {"model_free": 3, "coupled": 3, "decoupling": 4}[controller]
+    assert text.count("__gpu$xla.gpu.triton") == n_kernels

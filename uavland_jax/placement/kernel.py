@@ -27,6 +27,7 @@ import math
 import jax
 import jax.numpy as jnp
 from jax.experimental import pallas as pl
+from jax.experimental.pallas import triton as pltriton
 
 from uavland_jax.placement.diagnostics import CONJ_TOL, CTRB_TOL, POLE_TOL, Placement, Reason
 from uavland_jax.stability import _is_hurwitz_columns, _taylor_shift_columns
@@ -263,6 +264,8 @@ def placement_pallas(A: jax.Array, B: jax.Array, poles: jax.Array, K: jax.Array 
     outs = pl.pallas_call(
         functools.partial(_kernel, n, p, K is not None), out_shape=out_shape, grid=(size // BLOCK,),
         in_specs=[spec] * len(ins), out_specs=[spec] * len(out_shape), interpret=interpret,
+        # Triton, not Mosaic GPU (jax's default for pallas_call on CUDA): Mosaic's copies have no float64
+        compiler_params=pltriton.CompilerParams(num_warps=BLOCK // 32, num_stages=1),
         name=f"placement_n{n}_p{p}",
     )(*ins)
     outs = [o[:N].reshape(batch) for o in outs]
