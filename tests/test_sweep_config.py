@@ -94,6 +94,7 @@ BAD = [
     ("initial pitch at gimbal lock", cfg(levels=["hinge"], scenario={"theta0_deg": {"values": [0.0, 90.0]}}),
      ["scenario.theta0_deg: expected |values| < 90", "found [0.0, 90.0]"]),
     ("empty column list", cfg(run={"columns": []}), ["run.columns", "at least 1 item", "found []"]),
+    ("design backend", cfg(run={"backend": "cuda"}), ["run.backend: expected 'xla' or 'pallas', found 'cuda'"]),
     ("chunk size", cfg(run={"chunk_size": 0}),
      ["run.chunk_size: expected: greater than or equal to 1", "found 0"]),
 ]

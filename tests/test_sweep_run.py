@@ -71,6 +71,20 @@ def test_chunked_equals_unchunked(reference, tmp_path):
     assert_same_results(a, frame(tmp_path / "res").drop(columns=[]))
 
 
+def test_pallas_backend_equals_xla(reference, tmp_path):
+    # [run] backend = "pallas": the gains from the fused kernel (Pallas' interpreter here)
+    config = parse({**SMALL, "run": {"chunk_size": 1000, "backend": "pallas"}})
+    run(config, tmp_path / "res", log=quiet, tty=False)
+    a, b = frame(reference), frame(tmp_path / "res")
+    assert list(a.columns) == list(b.columns) and len(a) == len(b)
+    for col in a.columns:
+        x, y = a[col].to_numpy(), b[col].to_numpy()
+        if np.issubdtype(x.dtype, np.floating):  # equal to rounding (other order of operations)
+            np.testing.assert_allclose(x, y, rtol=1e-8, atol=1e-10, err_msg=col)
+        else:
+            np.testing.assert_array_equal(x, y, err_msg=col)
+
+
 def test_several_writers_equal_one(reference, tmp_path, monkeypatch):
     from uavland_jax.sweep.runner import writer_count
 

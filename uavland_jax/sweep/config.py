@@ -19,6 +19,7 @@ Layout of a config (every table and key is optional except `name`)::
 
     [run]
     chunk_size = 65536            # designs per jit call (last chunk padded)
+    backend = "xla"               # gain design: "xla" or "pallas" (fused kernel, for the GPU)
 
     [plant]                       # Plant fields of the design plant (default Plant.ardrone())
     l = { linspace = [0.0, 0.2, 21] }
@@ -355,6 +356,9 @@ class Run(_Model):
 
     chunk_size: Int = Field(default=65536, ge=1, le=1 << 26)
     compression: Literal["none", "snappy", "zstd", "lz4"] = "snappy"
+    # How the gains are designed (`controllers.design`'s backend): "xla", or "pallas" for the fused
+    # placement kernel on a GPU (same results to rounding; on a CPU Pallas' interpreter runs it).
+    backend: Literal["xla", "pallas"] = "xla"
     # Result columns to store (fnmatch patterns, e.g. ["ok", "status", "alpha*"]); None stores all.
     # The design index, the case columns, ok, status and the parameters are always stored. Large
     # sweeps are limited by parquet writing, not by evaluation (benchmarks/bench_sweep.py).

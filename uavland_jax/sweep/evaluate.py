@@ -168,7 +168,8 @@ def design_chunk(space: DesignSpace, case: Case, params: dict[str, jax.Array]) -
     """The controller design (`uavland_jax.controllers.design`) of a chunk, with its poles."""
     from uavland_jax.controllers import design
 
-    return design(plant_of(params), case.controller, space.poles(case.controller, params), model=case.model)
+    return design(plant_of(params), case.controller, space.poles(case.controller, params), model=case.model,
+                  backend=space.config.run.backend)
 
 
 def linear_columns(space: DesignSpace, case: Case, params: dict[str, jax.Array],
