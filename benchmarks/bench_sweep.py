@@ -42,6 +42,7 @@ def main() -> None:
     ap.add_argument("--chunk-size", type=int, default=None)
     ap.add_argument("--compression", default=None, choices=["none", "snappy", "zstd", "lz4"])
     ap.add_argument("--controllers", default=None, help="comma-separated override")
+    ap.add_argument("--backend", default=None, choices=["xla", "pallas"], help="gain design backend override")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--no-e2e", action="store_true", help="skip the end-to-end run")
     args = ap.parse_args()
@@ -53,6 +54,8 @@ def main() -> None:
         data["run"]["chunk_size"] = args.chunk_size
     if args.compression:
         data["run"]["compression"] = args.compression
+    if args.backend:
+        data["run"]["backend"] = args.backend
     if args.controllers:
         data["controllers"] = args.controllers.split(",")
     config = parse(data, args.config)
