@@ -26,6 +26,48 @@ from bench_design import random_plants, timed  # noqa: E402
 
 import uavland_jax as ul  # noqa: E402
 
+# (n states, p inputs, K given) of each kernel a design calls, per controller (controllers.design)
+KERNELS = {"model_free": [(3, 1, False)] * 3, "coupled": [(5, 1, False)] * 2 + [(3, 1, False)],
+           "decoupling": [(6, 2, True)] * 2 + [(3, 1, False)] * 2}
+H100_FP64 = 34e12  # [op/s] FP64 without tensor cores, SXM (NVIDIA's datasheet)
+H100_BW = 3.35e12  # [B/s] HBM3, SXM
+
+
+def _count(jaxpr, mult: int = 1) -> int:
+    total = 0
+    for e in jaxpr.eqns:
+        if e.primitive.name == "scan":
+            total += _count(e.params["jaxpr"].jaxpr, mult * e.params["length"])
+        elif "jaxpr" in e.params:
+            total += _count(getattr(e.params["jaxpr"], "jaxpr", e.params["jaxpr"]), mult)
+        else:
+            total += mult
+    return total
+
+
+def kernel_cost(controller: str) -> tuple[int, int]:
+    """(elementwise operations, bytes read and written) per design in the kernels of a design:
+    every jaxpr equation of the lane code once per lane (loops times their trip count), a lower
+    bound on instructions (a division or square root is several)."""
+    from uavland_jax.placement.kernel import placement_lanes
+
+    ops = nbytes = 0
+    for n, p, given in KERNELS[controller]:
+        n_in = n * n + n * p + 2 * n + (p * n if given else 0)
+
+        def f(*xs, n=n, p=p, given=given):
+            it = iter(xs)
+            A = [[next(it) for _ in range(n)] for _ in range(n)]
+            B = [[next(it) for _ in range(p)] for _ in range(n)]
+            re, im = [next(it) for _ in range(n)], [next(it) for _ in range(n)]
+            K = [[next(it) for _ in range(n)] for _ in range(p)] if given else None
+            return placement_lanes(A, B, re, im, K)
+
+        ops += _count(jax.make_jaxpr(f)(*[jax.numpy.ones(8) for _ in range(n_in)]).jaxpr)
+        n_out_f64 = (0 if given else n) + 2 * (n + 1) + 3
+        nbytes += 8 * (n_in + n_out_f64) + 4 * 2
+    return ops, nbytes
+
 
 def compare(a: ul.Design, b: ul.Design) -> tuple[float, float]:
     """(max relative K difference over designs ok in both, share of designs whose reason differs)."""
@@ -54,6 +96,12 @@ def main() -> None:
     dev = jax.devices()[0]
     print(f"device: {getattr(dev, 'device_kind', dev.platform)}; jax {jax.__version__}; float64", flush=True)
     rows = []
+    for c in args.controllers:
+        ops, nbytes = kernel_cost(c)
+        floor = max(ops / H100_FP64, nbytes / H100_BW)
+        print(f"{c:<11} kernels: {ops} elementwise ops and {nbytes} B per design; H100 floor "
+              f"{1 / floor:.3g} designs/s ({'compute' if ops / H100_FP64 > nbytes / H100_BW else 'memory'} bound)",
+              flush=True)
     for n in args.sizes:
         plant = jax.device_put(random_plants(n))
         for c in args.controllers:
