@@ -35,8 +35,8 @@ for stage in "$@"; do
               --cap 100000 --hinge-cap 1000 --repeats 2 --json "$OUT/peers.json" ;;
     sweep) timeout 100 python3 benchmarks/bench_sweep.py --repeat 2 ;;
     sweep-pallas) timeout 100 python3 benchmarks/bench_sweep.py --repeat 2 --backend pallas ;;
-    kernel) timeout 160 python3 benchmarks/bench_kernel.py --sizes 1000000 10000000 --repeats 3 \
-              --out "$OUT/kernel.json" ;;
+    kernel) timeout 150 python3 benchmarks/bench_kernel.py --sizes 1000000 10000000 --repeats 3 \
+              --controllers coupled decoupling model_free --out "$OUT/kernel.json" ;;
     mjx) timeout 270 python3 benchmarks/bench_mjx.py --out "$OUT" --batches 1024 4096 16384 65536 \
               --batches64 1024 4096 16384 65536 --ticks 1000 --c-procs "$(nproc)" --c-ticks 2000 ;;
     design-big) timeout 140 python3 benchmarks/bench_design.py --sizes 1000000 10000000 --repeats 3 \
