@@ -70,16 +70,27 @@ def test_kernel_flags_what_the_xla_path_flags():
 
 
 def test_kernel_diagnoses_a_given_multi_input_gain():
-    A, B = ul.models.decoupling_model(P, "x")
+    rng = np.random.default_rng(3)
+    n = 100  # plausible plants whose decoupling pair measures down to ~1e-9 (test_placement)
+    plant = ul.Plant.ardrone(m=rng.uniform(0.3, 1.5, n), l=rng.uniform(0.02, 0.2, n),
+                             J_yy=rng.uniform(0.004, 0.03, n), k_theta=rng.uniform(1.0, 4.0, n),
+                             k_wy=rng.uniform(0.02, 0.3, n))
+    A, B = ul.models.decoupling_model(plant, "x")
     poles = jnp.array([-3.5 + 9j, -3.5 - 9j, -3, -4, -5, -5])
-    K = ul.placement.decoupling_K(P, poles, "x")
+    K = ul.placement.decoupling_K(plant, poles, "x")
     got = placement_pallas(A, B, poles, K=K)
     ref = diagnose(A, B, K, poles)
-    assert got.K.shape == (2, 6) and bool(got.ok) and bool(ref.ok)
+    assert got.K.shape == (n, 2, 6)
     np.testing.assert_allclose(got.coeffs_achieved, ref.coeffs_achieved, rtol=1e-10)
-    np.testing.assert_allclose(got.ctrb, ref.ctrb, rtol=1e-3)  # cond(gram) ~ 1e8: ctrb to ~1e-8 abs
+    C = np.asarray(ul.placement.ctrb_matrix(A, B))
+    s = np.linalg.svd(C / np.linalg.norm(C, axis=-1, keepdims=True), compute_uv=False)
+    svd = 1 / (np.sqrt(6) * np.sqrt(np.sum(s**-2.0, axis=-1)))
+    assert svd.min() < 1e-8
+    np.testing.assert_allclose(got.ctrb, svd, rtol=1e-6)
     np.testing.assert_allclose(got.alpha, ref.alpha, rtol=1e-6)
     np.testing.assert_allclose(got.alpha, 3.0, rtol=1e-9)
+    np.testing.assert_array_equal(got.reason, ref.reason)
+    assert bool(jnp.all(got.ok))
 
 
 @pytest.mark.parametrize("controller", ul.CONTROLLERS)

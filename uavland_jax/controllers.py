@@ -125,7 +125,7 @@ def design(plant: Plant, controller: str, poles: dict | None = None, model: str 
       model: "paper" (the paper's linear models) or "exact" (the hinged dynamics' Jacobians).
       backend: "xla" (jnp on batches of matrices, every device) or "pallas" (Ackermann and the
         diagnostics as one fused kernel per block of designs, `placement.kernel`; for the GPU, where
-        it is faster; elsewhere Pallas' interpreter runs it, slowly). Same results to rounding.
+        it is faster; elsewhere Pallas' interpreter runs it). Same results to rounding.
         The exact model's Roppenecker design (decoupling x, y) stays on XLA. The kernel has no
         derivative rule: differentiate (tune) through the "xla" backend.
 

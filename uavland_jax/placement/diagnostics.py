@@ -52,8 +52,9 @@ class Placement(NamedTuple):
       pole_error: (...,) max_k |c_a,k - c_r,k| rho^-k / max_k |c_r,k| rho^-k with rho the largest
         requested pole modulus: a scale-free relative error of the achieved polynomial.
       ctrb: (...,) controllability measure in [0, 1/n] (0 = uncontrollable): 1 / cond_F of the
-        controllability matrix C with its rows normalised (so invariant to scaling of the states);
-        for several inputs sqrt(cond_F(C C^T)) stands for cond_F(C).
+        controllability matrix C with its rows normalised (so invariant to scaling of the states),
+        cond_F(C) = ||C||_F ||C^+||_F; for several inputs through the triangular factor of
+        C^T = Q R (`ctrb_measure`).
       alpha: (...,) [1/s] decay rate of the achieved closed loop, -max Re(lam), by Routh-Hurwitz.
       stable: (...,) bool, achieved closed loop Hurwitz.
       ok: (...,) bool, placed within `POLE_TOL`, controllable, stable, finite.
@@ -80,19 +81,39 @@ def ctrb_matrix(A: jax.Array, B: jax.Array) -> jax.Array:
 
 
 def ctrb_measure(A: jax.Array, B: jax.Array) -> jax.Array:
-    """Reciprocal condition number of the controllability matrix; see `Placement.ctrb`."""
+    """Reciprocal condition number of the controllability matrix; see `Placement.ctrb`.
+
+    The rows of C are normalised, so ||C||_F = sqrt(n) and the measure is 1 / (sqrt(n) ||C^+||_F).
+    One input: C is square and C^+ its inverse. Several inputs: C^T = Q R by modified Gram-Schmidt
+    on the rows of C, and ||C^+||_F = ||R^-1||_F. (The Gram matrix C C^T squares the condition
+    number: at a measure of ~1e-9, which the decoupling model reaches on plausible plants, its
+    inverse is rounding noise and came out 0 or not, at random, flagging controllable designs.)
+    """
     C = ctrb_matrix(A, B)
     n = C.shape[-2]
     rows = jnp.linalg.norm(C, axis=-1)
     Cn = C / jnp.where(rows > 0, rows, 1.0)[..., None]
     if C.shape[-1] == n:
-        cond = jnp.sqrt(n) * jnp.linalg.norm(linalg.inv(Cn), axis=(-2, -1))
+        inv_norm = jnp.linalg.norm(linalg.inv(Cn), axis=(-2, -1))
     else:
-        # multi-input: cond_F(C) ~ sqrt(cond_F(C C^T)), of the same order
-        gram = linalg.matmul(Cn, jnp.swapaxes(Cn, -1, -2))
-        cond = jnp.sqrt(jnp.linalg.norm(gram, axis=(-2, -1)) * jnp.linalg.norm(linalg.inv(gram), axis=(-2, -1)))
-    measure = 1.0 / cond
+        inv_norm = jnp.linalg.norm(linalg.inv(_gram_schmidt_R(Cn)), axis=(-2, -1))
+    measure = 1.0 / (jnp.sqrt(n) * inv_norm)
     return jnp.where(jnp.isfinite(measure) & jnp.all(rows > 0, axis=-1), measure, 0.0)
+
+
+def _gram_schmidt_R(C: jax.Array) -> jax.Array:
+    """(..., n, n) upper-triangular R with C^T = Q R (Q^T Q = I), C (..., n, m) with n <= m."""
+    n = C.shape[-2]
+    q = []
+    R = [[jnp.zeros(C.shape[:-2], C.dtype)] * n for _ in range(n)]
+    for i in range(n):
+        v = C[..., i, :]
+        for j in range(i):  # modified Gram-Schmidt: project the running remainder
+            R[j][i] = jnp.sum(q[j] * v, axis=-1)
+            v = v - R[j][i][..., None] * q[j]
+        R[i][i] = jnp.linalg.norm(v, axis=-1)
+        q.append(v / R[i][i][..., None])
+    return jnp.stack([jnp.stack(row, axis=-1) for row in R], axis=-2)
 
 
 def pole_error(achieved: jax.Array, requested: jax.Array, rho: jax.Array) -> jax.Array:

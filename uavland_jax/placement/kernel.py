@@ -15,7 +15,7 @@ bisected decay rate), so the results agree to rounding (tested against the XLA p
 python-control). One difference in the order of operations: K = q^T phi(A) is evaluated by Horner
 on the row vector q^T (n vector-matrix products) rather than on the matrix phi(A).
 
-On the CPU the kernel runs in Pallas' interpreter (slow; for tests); `backend="xla"` stays the
+On the CPU the kernel runs in Pallas' interpreter (what the tests check); `backend="xla"` stays the
 CPU default (`controllers.design`).
 """
 
@@ -119,16 +119,26 @@ def _ctrb_measure(A: Mat, B: Mat) -> Vec:
     C = [[col[i] for col in cols] for i in range(n)]
     rows = [jnp.sqrt(sum(x * x for x in row)) for row in C]
     Cn = [[x / jnp.where(r > 0, r, 1.0) for x in row] for row, r in zip(C, rows, strict=True)]
-    eye = [[jnp.ones_like(rows[0]) if i == j else jnp.zeros_like(rows[0]) for j in range(n)] for i in range(n)]
+    zero = jnp.zeros_like(rows[0])
+    eye = [[zero + 1.0 if i == j else zero for j in range(n)] for i in range(n)]
 
     def frob(X):
         return jnp.sqrt(sum(x * x for row in X for x in row))
 
     if p == 1:
-        cond = math.sqrt(n) * frob(_solve(Cn, eye))
-    else:
-        gram = [[sum(a * b for a, b in zip(Cn[i], Cn[j], strict=True)) for j in range(n)] for i in range(n)]
-        cond = jnp.sqrt(frob(gram) * frob(_solve(gram, eye)))
+        inv_norm = frob(_solve(Cn, eye))
+    else:  # modified Gram-Schmidt on the rows: C^T = Q R, as `diagnostics._gram_schmidt_R`
+        R = [[zero] * n for _ in range(n)]
+        q = []
+        for i in range(n):
+            v = Cn[i]
+            for j in range(i):
+                R[j][i] = sum(a * b for a, b in zip(q[j], v, strict=True))
+                v = [b - R[j][i] * a for a, b in zip(q[j], v, strict=True)]
+            R[i][i] = jnp.sqrt(sum(x * x for x in v))
+            q.append([x / R[i][i] for x in v])
+        inv_norm = frob(_solve(R, eye))
+    cond = math.sqrt(n) * inv_norm
     measure = 1.0 / cond
     return jnp.where(jnp.isfinite(measure) & _all([r > 0 for r in rows]), measure, 0.0)
 
