@@ -34,6 +34,7 @@ PRESETS = {
         "sweep": ["--designs", "65536", "--chunk-size", "16384", "--repeat", "2"],
         "mjx": ["--batches", "1", "--ticks", "200", "--dtypes", "float64", "--c-ticks", "500"],
         "profile": ["--size", "20000", "--repeats", "3"],
+        "kernel": ["--sizes", "1000", "--repeats", "2", "--controllers", "coupled"],
     },
     "gpu": {
         "design": ["--sizes", "1000", "100000", "1000000", "10000000", "--repeats", "5",
@@ -44,6 +45,7 @@ PRESETS = {
         "sweep": [],
         "mjx": ["--batches", "1024", "4096", "16384", "65536"],
         "profile": ["--size", "1000000", "10000000", "--repeats", "5"],
+        "kernel": ["--sizes", "1000000", "10000000", "--repeats", "3"],
     },
 }
 
@@ -57,7 +59,7 @@ TARGETS = {
 
 def _run(name: str, argv: list[str], out: Path) -> tuple[int, float]:
     script = HERE / f"bench_{name}.py"
-    if name in ("design", "profile"):
+    if name in ("design", "profile", "kernel"):
         argv = [*argv, "--out", str(out / f"{name}.json")]
     elif name in ("peers", "hinge"):
         argv = [*argv, "--json", str(out / f"{name}.json")]
@@ -109,6 +111,16 @@ def _rows(name: str, out: Path) -> list[dict]:
                                  ours=r.get("designs_per_s", r["size"] / r["seconds"]), unit="designs/s",
                                  peer="", peer_rate=None, ratio=None, device=r["device"], precision="float64",
                                  check=_fmt(r.get("check", ""))))
+    elif name == "kernel":
+        path = out / "kernel.json"
+        for r in json.loads(path.read_text())["rows"] if path.exists() else []:
+            if "pallas_s" in r:
+                check = (f"K rel diff {_fmt(r.get('K_rel_diff'))}, reason differs {_fmt(r.get('reason_flips'))}; "
+                         f"compile {r['pallas_compile_s']:.0f} s vs {r['xla_compile_s']:.0f} s")
+                rows.append(dict(work=f"{r['controller']} design, Pallas kernel", size=r["designs"],
+                                 ours=r["designs"] / r["pallas_s"], unit="designs/s", peer="same design, XLA path",
+                                 peer_rate=r["designs"] / r["xla_s"], ratio=r.get("speedup"),
+                                 device=json.loads(path.read_text())["device"], precision="float64", check=check))
     elif name == "mjx":
         path = out / "bench_mjx.json"
         if path.exists():
