@@ -49,23 +49,15 @@ def kernel_cost(controller: str) -> tuple[int, int]:
     """(elementwise operations, bytes read and written) per design in the kernels of a design:
     every jaxpr equation of the lane code once per lane (loops times their trip count), a lower
     bound on instructions (a division or square root is several)."""
-    from uavland_jax.placement.kernel import placement_lanes
+    from uavland_jax.placement import kernel
 
     ops = nbytes = 0
     for n, p, given in KERNELS[controller]:
-        n_in = n * n + n * p + 2 * n + (p * n if given else 0)
-
-        def f(*xs, n=n, p=p, given=given):
-            it = iter(xs)
-            A = [[next(it) for _ in range(n)] for _ in range(n)]
-            B = [[next(it) for _ in range(p)] for _ in range(n)]
-            re, im = [next(it) for _ in range(n)], [next(it) for _ in range(n)]
-            K = [[next(it) for _ in range(n)] for _ in range(p)] if given else None
-            return placement_lanes(A, B, re, im, K)
-
-        ops += _count(jax.make_jaxpr(f)(*[jax.numpy.ones(8) for _ in range(n_in)]).jaxpr)
-        n_out_f64 = (0 if given else n) + 2 * (n + 1) + 3
-        nbytes += 8 * (n_in + n_out_f64) + 4 * 2
+        n_in = kernel.n_inputs(n, p, given)
+        jaxpr = jax.make_jaxpr(lambda *xs, n=n, p=p, given=given: kernel.lanes_of(n, p, given, list(xs)))
+        ops += _count(jaxpr(*[jax.numpy.ones(8) for _ in range(n_in)]).jaxpr)
+        n_f64, n_i32 = kernel.n_outputs(n, given)
+        nbytes += 8 * (n_in + n_f64) + 4 * n_i32
     return ops, nbytes
 
 

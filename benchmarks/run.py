@@ -113,14 +113,15 @@ def _rows(name: str, out: Path) -> list[dict]:
                                  check=_fmt(r.get("check", ""))))
     elif name == "kernel":
         path = out / "kernel.json"
-        for r in json.loads(path.read_text())["rows"] if path.exists() else []:
+        data = json.loads(path.read_text()) if path.exists() else {"rows": []}
+        for r in data["rows"]:
             if "pallas_s" in r:
                 check = (f"K rel diff {_fmt(r.get('K_rel_diff'))}, reason differs {_fmt(r.get('reason_flips'))}; "
                          f"compile {r['pallas_compile_s']:.0f} s vs {r['xla_compile_s']:.0f} s")
                 rows.append(dict(work=f"{r['controller']} design, Pallas kernel", size=r["designs"],
                                  ours=r["designs"] / r["pallas_s"], unit="designs/s", peer="same design, XLA path",
                                  peer_rate=r["designs"] / r["xla_s"], ratio=r.get("speedup"),
-                                 device=json.loads(path.read_text())["device"], precision="float64", check=check))
+                                 device=data["device"], precision="float64", check=check))
     elif name == "mjx":
         path = out / "bench_mjx.json"
         if path.exists():

@@ -93,6 +93,10 @@ def test_kernel_diagnoses_a_given_multi_input_gain():
     assert bool(jnp.all(got.ok))
 
 
+def _near_pole_tol(err):
+    return (np.asarray(err) > POLE_TOL / 100) & (np.asarray(err) < POLE_TOL * 100)
+
+
 @pytest.mark.parametrize("controller", ul.CONTROLLERS)
 def test_design_backends_agree_on_a_plant_batch(controller):
     rng = np.random.default_rng(7)
@@ -113,10 +117,7 @@ def test_design_backends_agree_on_a_plant_batch(controller):
         np.testing.assert_allclose(Ka / scale, Kb / scale, atol=1e-8, err_msg=ax)
         # a design may flip only where it sits at a threshold: pole error within 100x of POLE_TOL
         flip = np.asarray(pa.reason != pb.reason)
-        def near(e):
-            return (np.asarray(e) > POLE_TOL / 100) & (np.asarray(e) < POLE_TOL * 100)
-
-        border = near(pa.pole_error) | near(pb.pole_error)
+        border = _near_pole_tol(pa.pole_error) | _near_pole_tol(pb.pole_error)
         assert not np.any(flip & ~border), (ax, np.nonzero(flip & ~border))
     np.testing.assert_array_equal(a.ok[:1], b.ok[:1])
 

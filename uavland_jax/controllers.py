@@ -30,8 +30,8 @@ from uavland_jax.placement import (
     Placement,
     Reason,
     acker,
-    decoupling_gain,
     decoupling_K,
+    diagnose,
     place,
     placement_pallas,
 )
@@ -161,11 +161,11 @@ def design(plant: Plant, controller: str, poles: dict | None = None, model: str 
             placements[ax] = _acker(A, B, requested[ax])
     else:
         for ax in ("x", "y"):
-            if model == "paper" and backend == "pallas":
+            if model == "paper":  # the closed form (38), diagnosed by the chosen backend
                 A, B = decoupling_model(plant, ax, model)
-                placements[ax] = placement_pallas(A, B, requested[ax], K=decoupling_K(plant, requested[ax], ax))
-            elif model == "paper":
-                placements[ax] = decoupling_gain(plant, requested[ax], ax)
+                K = decoupling_K(plant, requested[ax], ax)
+                placements[ax] = (placement_pallas(A, B, requested[ax], K=K) if backend == "pallas"
+                                  else diagnose(A, B, K, requested[ax]))
             else:
                 A, B = decoupling_model(plant, ax, model)
                 placements[ax] = place(A, B, requested[ax], PAPER_ZERO_STATES)

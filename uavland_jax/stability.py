@@ -203,12 +203,21 @@ def hurwitz(coeffs: jax.Array, iterations: int = 60) -> Hurwitz:
       Hurwitz(stable, alpha).
     """
     coeffs = jnp.asarray(coeffs)
-    stable = is_hurwitz(coeffs)
-    R = root_bound(coeffs)
-    finite = jnp.all(jnp.isfinite(coeffs), axis=-1) & jnp.isfinite(R)
+    stable, alpha = hurwitz_columns(list(jnp.moveaxis(coeffs, -1, 0)), iterations)
+    return Hurwitz(stable=stable, alpha=alpha)
+
+
+def hurwitz_columns(c: list[jax.Array], iterations: int = 60) -> tuple[jax.Array, jax.Array]:
+    """`hurwitz` on the coefficients as a list of (...,) columns: (stable, alpha).
+
+    Elementwise only, so it serves the batched arrays here and the per-lane vectors of the Pallas
+    placement kernel (`placement.kernel`) alike.
+    """
+    stable = _is_hurwitz_columns(c)
+    R = 1.0 + functools.reduce(jnp.maximum, [jnp.abs(ck / c[0]) for ck in c[1:]])  # `root_bound`
+    finite = functools.reduce(jnp.logical_and, [jnp.isfinite(ck) for ck in c]) & jnp.isfinite(R)
     R = jnp.where(finite, R, 1.0)
-    safe = jnp.where(finite[..., None], coeffs, 1.0)
-    columns = list(jnp.moveaxis(safe, -1, 0))  # per-coefficient arrays: the loop body stays elementwise
+    columns = [jnp.where(finite, ck, 1.0) for ck in c]  # per-coefficient arrays: the loop body stays elementwise
 
     def step(_, bounds):
         lo, hi = bounds  # invariant: p(s - lo) Hurwitz, p(s - hi) not
@@ -217,8 +226,7 @@ def hurwitz(coeffs: jax.Array, iterations: int = 60) -> Hurwitz:
         return jnp.where(ok, mid, lo), jnp.where(ok, hi, mid)
 
     lo, hi = jax.lax.fori_loop(0, iterations, step, (-R, R))
-    alpha = jnp.where(finite, 0.5 * (lo + hi), jnp.nan)
-    return Hurwitz(stable=stable, alpha=alpha)
+    return stable, jnp.where(finite, 0.5 * (lo + hi), jnp.nan)
 
 
 class AttitudeCriterion(NamedTuple):

@@ -125,6 +125,25 @@ def pole_error(achieved: jax.Array, requested: jax.Array, rho: jax.Array) -> jax
     return diff / jnp.max(jnp.abs(requested) * scale, axis=-1)
 
 
+def classify(finite: jax.Array, asym: jax.Array, ctrb: jax.Array, err: jax.Array,
+             stable: jax.Array) -> jax.Array:
+    """The `Reason` code (int32) of the first failing check, in the order of `Reason`; 0 where ok.
+
+    Elementwise, shared by `diagnose` and the Pallas kernel (`placement.kernel`).
+    """
+    checks = [  # (failed, reason) in priority order
+        (~finite, Reason.NONFINITE),
+        (asym > CONJ_TOL, Reason.BAD_POLES),
+        (ctrb < CTRB_TOL, Reason.UNCONTROLLABLE),
+        (~(err < POLE_TOL), Reason.POLE_ERROR),
+        (~stable, Reason.UNSTABLE),
+    ]
+    reason = jnp.zeros(jnp.shape(err), dtype=jnp.int32)
+    for failed, code in reversed(checks):
+        reason = jnp.where(failed, jnp.int32(code), reason)
+    return reason
+
+
 def diagnose(A: jax.Array, B: jax.Array, K: jax.Array, poles: jax.Array,
              extra_bad: jax.Array | None = None) -> Placement:
     """Check a gain K against the requested poles and classify it (never raises).
@@ -144,16 +163,7 @@ def diagnose(A: jax.Array, B: jax.Array, K: jax.Array, poles: jax.Array,
     finite = jnp.all(jnp.isfinite(K), axis=(-2, -1)) & jnp.all(jnp.isfinite(achieved), axis=-1)
     if extra_bad is not None:
         finite = finite & ~extra_bad
-    checks = [  # (failed, reason) in priority order
-        (~finite, Reason.NONFINITE),
-        (asym > CONJ_TOL, Reason.BAD_POLES),
-        (ctrb < CTRB_TOL, Reason.UNCONTROLLABLE),
-        (~(err < POLE_TOL), Reason.POLE_ERROR),
-        (~hz.stable, Reason.UNSTABLE),
-    ]
-    reason = jnp.zeros(err.shape, dtype=jnp.int32)
-    for failed, code in reversed(checks):
-        reason = jnp.where(failed, jnp.int32(code), reason)
+    reason = classify(finite, asym, ctrb, err, hz.stable)
     return Placement(
         K=K, coeffs_requested=requested, coeffs_achieved=achieved, pole_error=err, ctrb=ctrb,
         alpha=hz.alpha, stable=hz.stable, ok=reason == Reason.OK, reason=reason,

@@ -29,11 +29,11 @@ import jax.numpy as jnp
 from jax.experimental import pallas as pl
 from jax.experimental.pallas import triton as pltriton
 
-from uavland_jax.placement.diagnostics import CONJ_TOL, CTRB_TOL, POLE_TOL, Placement, Reason
-from uavland_jax.stability import _is_hurwitz_columns, _taylor_shift_columns
+from uavland_jax.placement.diagnostics import Placement, Reason, classify
+from uavland_jax.stability import hurwitz_columns
 
 BLOCK = 128  # designs per kernel instance (one per GPU thread with 4 warps)
-BISECTION = 60  # as `stability.hurwitz`
+BISECTION = 60  # as `stability.hurwitz`'s default
 
 Vec = jax.Array  # (BLOCK,) one scalar per design
 Mat = list[list[Vec]]
@@ -143,24 +143,6 @@ def _ctrb_measure(A: Mat, B: Mat) -> Vec:
     return jnp.where(jnp.isfinite(measure) & _all([r > 0 for r in rows]), measure, 0.0)
 
 
-def _hurwitz(c: list[Vec]) -> tuple[Vec, Vec]:
-    """As `stability.hurwitz`: (stable, alpha)."""
-    stable = _is_hurwitz_columns(c)
-    R = 1.0 + _max([jnp.abs(ck / c[0]) for ck in c[1:]])
-    finite = _all([jnp.isfinite(ck) for ck in c]) & jnp.isfinite(R)
-    R = jnp.where(finite, R, 1.0)
-    safe = [jnp.where(finite, ck, 1.0) for ck in c]
-
-    def step(_, bounds):
-        lo, hi = bounds
-        mid = 0.5 * (lo + hi)
-        ok = _is_hurwitz_columns(_taylor_shift_columns(safe, mid))
-        return jnp.where(ok, mid, lo), jnp.where(ok, hi, mid)
-
-    lo, hi = jax.lax.fori_loop(0, BISECTION, step, (-R, R))
-    return stable, jnp.where(finite, 0.5 * (lo + hi), jnp.nan)
-
-
 def placement_lanes(A: Mat, B: Mat, re: list[Vec], im: list[Vec], K: Mat | None = None) -> dict[str, object]:
     """Ackermann (if K is None, single input) and the diagnostics, on per-entry lane vectors.
 
@@ -193,18 +175,9 @@ def placement_lanes(A: Mat, B: Mat, re: list[Vec], im: list[Vec], K: Mat | None 
     err = _max([jnp.abs(a - b) * s for a, b, s in zip(achieved, requested, scales, strict=True)]) / _max(
         [jnp.abs(b) * s for b, s in zip(requested, scales, strict=True)])
     ctrb = _ctrb_measure(A, B)
-    stable, alpha = _hurwitz(achieved)
+    stable, alpha = hurwitz_columns(achieved, BISECTION)
     finite = _all([jnp.isfinite(x) for row in K for x in row] + [jnp.isfinite(x) for x in achieved])
-    checks = [
-        (~finite, Reason.NONFINITE),
-        (asym > CONJ_TOL, Reason.BAD_POLES),
-        (ctrb < CTRB_TOL, Reason.UNCONTROLLABLE),
-        (~(err < POLE_TOL), Reason.POLE_ERROR),
-        (~stable, Reason.UNSTABLE),
-    ]
-    reason = jnp.zeros(err.shape, dtype=jnp.int32)
-    for failed, code in reversed(checks):
-        reason = jnp.where(failed, jnp.int32(code), reason)
+    reason = classify(finite, asym, ctrb, err, stable)
     return dict(K=K, coeffs_requested=requested, coeffs_achieved=achieved, pole_error=err, ctrb=ctrb,
                 alpha=alpha, stable=stable, reason=reason)
 
@@ -212,17 +185,32 @@ def placement_lanes(A: Mat, B: Mat, re: list[Vec], im: list[Vec], K: Mat | None 
 # ---------------------------------------------------------------- the Pallas wrapper
 
 
-def _kernel(n: int, p: int, given_K: bool, *refs):
-    n_in = n * n + n * p + 2 * n + (p * n if given_K else 0)
-    ins, outs = refs[:n_in], refs[n_in:]
-    vals = [r[...] for r in ins]
+def n_inputs(n: int, p: int, given_K: bool) -> int:
+    """Lane vectors a kernel reads: A (n x n), B (n x p), Re and Im of the poles, K (p x n) if given."""
+    return n * n + n * p + 2 * n + (p * n if given_K else 0)
+
+
+def n_outputs(n: int, given_K: bool) -> tuple[int, int]:
+    """(float64, int32) lane vectors a kernel writes: K unless given, both polynomials, pole error,
+    ctrb, alpha; stable, reason."""
+    return (0 if given_K else n) + 2 * (n + 1) + 3, 2
+
+
+def lanes_of(n: int, p: int, given_K: bool, vals: list[Vec]) -> dict[str, object]:
+    """`placement_lanes` on the flat list of `n_inputs` lane vectors, in `placement_pallas`'s order."""
     it = iter(vals)
     A = [[next(it) for _ in range(n)] for _ in range(n)]
     B = [[next(it) for _ in range(p)] for _ in range(n)]
     re = [next(it) for _ in range(n)]
     im = [next(it) for _ in range(n)]
     K = [[next(it) for _ in range(n)] for _ in range(p)] if given_K else None
-    res = placement_lanes(A, B, re, im, K)
+    return placement_lanes(A, B, re, im, K)
+
+
+def _kernel(n: int, p: int, given_K: bool, *refs):
+    n_in = n_inputs(n, p, given_K)
+    ins, outs = refs[:n_in], refs[n_in:]
+    res = lanes_of(n, p, given_K, [r[...] for r in ins])
     flat = [x for row in res["K"] for x in row] if not given_K else []
     flat += res["coeffs_requested"] + res["coeffs_achieved"]
     flat += [res["pole_error"], res["ctrb"], res["alpha"]]
@@ -267,7 +255,8 @@ def placement_pallas(A: jax.Array, B: jax.Array, poles: jax.Array, K: jax.Array 
         ins += _lanes(jnp.asarray(K, jnp.float64), batch, 2, size)
     f64 = jax.ShapeDtypeStruct((size,), jnp.float64)
     i32 = jax.ShapeDtypeStruct((size,), jnp.int32)
-    out_shape = ([f64] * n if K is None else []) + [f64] * (2 * (n + 1) + 3) + [i32, i32]
+    n_f64, n_i32 = n_outputs(n, K is not None)
+    out_shape = [f64] * n_f64 + [i32] * n_i32
     if interpret is None:
         interpret = jax.default_backend() != "gpu"
     spec = pl.BlockSpec((BLOCK,), lambda i: (i,))
@@ -290,4 +279,4 @@ def placement_pallas(A: jax.Array, B: jax.Array, poles: jax.Array, K: jax.Array 
     return Placement(K=K, coeffs_requested=req, coeffs_achieved=ach, pole_error=err, ctrb=ctrb,
                      alpha=alpha, stable=stable.astype(bool), ok=reason == Reason.OK, reason=reason)
 
-__all__ = ["BLOCK", "placement_lanes", "placement_pallas"]
+__all__ = ["BLOCK", "lanes_of", "n_inputs", "n_outputs", "placement_lanes", "placement_pallas"]
