@@ -10,7 +10,7 @@ import pytest
 
 import uavland_jax as ul
 from uavland_jax.models import model_free_model
-from uavland_jax.placement import POLE_TOL, Reason, acker, diagnose, placement_pallas
+from uavland_jax.placement import POLE_TOL, Reason, acker, diagnose, placement_pallas, placement_pallas_many
 
 P = ul.Plant.ardrone()
 
@@ -127,14 +127,49 @@ def test_design_backend_is_validated():
         ul.design(P, "coupled", backend="cuda")
 
 
-@pytest.mark.parametrize("controller", ul.CONTROLLERS)
-def test_design_kernel_lowers_for_cuda_through_triton(controller, monkeypatch):
+def test_grouped_kernels_equal_one_kernel_per_problem():
+    # two signatures, (3, 1, no K) three times and (6, 2, K given) twice, with batch shapes that
+    # differ inside a group (and one that spans two blocks of lanes once concatenated)
+    rng = np.random.default_rng(11)
+    A3, B3, poles3 = _random_systems(3, 100, seed=1)
+    A6 = rng.normal(size=(2, 3, 6, 6))
+    B6 = rng.normal(size=(2, 3, 6, 2))
+    K6 = rng.normal(size=(2, 3, 2, 6))
+    problems = {
+        "a": (A3, B3, poles3, None),  # (100,)
+        "b": (A3[:35].reshape(5, 7, 3, 3), B3[0], poles3[:35].reshape(5, 7, 3), None),  # (5, 7), B broadcast
+        "c": (A3[0], B3[0], poles3[0], None),  # ()
+        "d": (A6, B6, jnp.array([-3.5 + 9j, -3.5 - 9j, -3, -4, -5, -5]), K6),  # (2, 3), poles broadcast
+        "e": (A6[0], B6[0], -rng.uniform(0.5, 5, (3, 6)), K6[1]),  # (3,), real poles
+    }
+    got = placement_pallas_many(problems)
+    assert list(got) == list(problems)
+    for name, (A, B, poles, K) in problems.items():
+        ref = placement_pallas(A, B, poles, K=K)
+        for f in ref._fields:
+            g, r = getattr(got[name], f), getattr(ref, f)
+            assert g.shape == r.shape and g.dtype == r.dtype, (name, f, g.shape, r.shape)
+            np.testing.assert_allclose(g, r, rtol=1e-13, atol=0, err_msg=f"{name} {f}")
+    assert got["b"].K.shape == (5, 7, 1, 3) and got["c"].K.shape == (1, 3) and got["d"].K.shape == (2, 3, 2, 6)
+
+
+# Triton kernels per design, one per distinct (n states, p inputs, K given) of the axes
+# (controllers.design, models): model-free x, y, z are all (3, 1) -> 1; coupled x, y (5, 1) share
+# one and z (3, 1) has its own -> 2; decoupling on the paper model x, y (6, 2, K given) share one and
+# z, psi (3, 1) another -> 2; on the exact model x, y are Roppenecker on XLA and z, psi share 1.
+KERNELS = {("model_free", "paper"): 1, ("coupled", "paper"): 2, ("decoupling", "paper"): 2,
+           ("decoupling", "exact"): 1}
+
+
+@pytest.mark.parametrize(("controller", "model"), list(KERNELS))
+def test_design_kernel_lowers_for_cuda_through_triton(controller, model, monkeypatch):
     # lowering needs no GPU: this catches an op without a Triton rule (or Mosaic GPU picked instead,
     # whose copies have no float64) before a GPU run does
-    monkeypatch.setattr(ul.controllers, "placement_pallas", functools.partial(placement_pallas, interpret=False))
+    monkeypatch.setattr(ul.controllers, "placement_pallas_many",
+                        functools.partial(placement_pallas_many, interpret=False))
     plant = ul.Plant.ardrone(l=np.linspace(0.05, 0.2, 300))
     # the undecorated design, so no CPU trace from the jit cache is reused
-    traced = jax.jit(lambda p: ul.controllers.design.__wrapped__(p, controller, backend="pallas")).trace(plant)
+    design = ul.controllers.design.__wrapped__
+    traced = jax.jit(lambda p: design(p, controller, model=model, backend="pallas")).trace(plant)
     text = traced.lower(lowering_platforms=("cuda",)).as_text()
-    n_kernels = {"model_free": 3, "coupled": 3, "decoupling": 4}[controller]
-    assert text.count("__gpu$xla.gpu.triton") == n_kernels
+    assert text.count("__gpu$xla.gpu.triton") == KERNELS[controller, model]

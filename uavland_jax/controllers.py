@@ -33,7 +33,7 @@ from uavland_jax.placement import (
     decoupling_K,
     diagnose,
     place,
-    placement_pallas,
+    placement_pallas_many,
 )
 from uavland_jax.plant import Plant
 
@@ -124,8 +124,9 @@ def design(plant: Plant, controller: str, poles: dict | None = None, model: str 
         Batch dims broadcast with the plant's.
       model: "paper" (the paper's linear models) or "exact" (the hinged dynamics' Jacobians).
       backend: "xla" (jnp on batches of matrices, every device) or "pallas" (Ackermann and the
-        diagnostics as one fused kernel per block of designs, `placement.kernel`; for the GPU, where
-        it is faster; elsewhere Pallas' interpreter runs it). Same results to rounding.
+        diagnostics as one fused kernel per block of designs, `placement.kernel`, one kernel for
+        the axes of each (n, p, K given); for the GPU, where it is faster; elsewhere Pallas'
+        interpreter runs it). Same results to rounding.
         The exact model's Roppenecker design (decoupling x, y) stays on XLA. The kernel has no
         derivative rule: differentiate (tune) through the "xla" backend.
 
@@ -138,7 +139,6 @@ def design(plant: Plant, controller: str, poles: dict | None = None, model: str 
     _check("model", model, MODELS)
     _check("backend", backend, BACKENDS)
     requested = default_poles(controller)
-    _acker = placement_pallas if backend == "pallas" else acker
     for ax, p in (poles or {}).items():
         if ax not in requested:
             raise ValueError(f"poles: controller {controller!r} has axes {tuple(requested)}, found {ax!r}")
@@ -148,30 +148,35 @@ def design(plant: Plant, controller: str, poles: dict | None = None, model: str 
                 f"poles[{ax!r}]: expected {requested[ax].shape[0]} poles on the last axis, found shape {p.shape}"
             )
         requested[ax] = p
+    # axis -> (A, B, poles, K): Ackermann where K is None, else the diagnosis of the given K
+    problems: dict[str, tuple] = {}
     placements: dict[str, Placement] = {}
     if controller == "model_free":
         A, B = model_free_model()
         for ax in ("x", "y", "z"):
             lam = requested[ax]
             lam = jnp.broadcast_to(lam, (*jnp.broadcast_shapes(plant.batch_shape, lam.shape[:-1]), 3))
-            placements[ax] = _acker(A, B, lam)
+            problems[ax] = (A, B, lam, None)
     elif controller == "coupled":
         for ax in ("x", "y", "z"):
             A, B = coupled_model(plant, ax, model)
-            placements[ax] = _acker(A, B, requested[ax])
+            problems[ax] = (A, B, requested[ax], None)
     else:
         for ax in ("x", "y"):
+            A, B = decoupling_model(plant, ax, model)
             if model == "paper":  # the closed form (38), diagnosed by the chosen backend
-                A, B = decoupling_model(plant, ax, model)
-                K = decoupling_K(plant, requested[ax], ax)
-                placements[ax] = (placement_pallas(A, B, requested[ax], K=K) if backend == "pallas"
-                                  else diagnose(A, B, K, requested[ax]))
+                problems[ax] = (A, B, requested[ax], decoupling_K(plant, requested[ax], ax))
             else:
-                A, B = decoupling_model(plant, ax, model)
                 placements[ax] = place(A, B, requested[ax], PAPER_ZERO_STATES)
         for ax in ("z", "psi"):
             A, B = decoupling_model(plant, ax, model)
-            placements[ax] = _acker(A, B, requested[ax])
+            problems[ax] = (A, B, requested[ax], None)
+    if backend == "pallas":  # one kernel per distinct (n, p, K given) of the axes
+        placements.update(placement_pallas_many(problems))
+    else:
+        for ax, (A, B, lam, K) in problems.items():
+            placements[ax] = acker(A, B, lam) if K is None else diagnose(A, B, K, lam)
+    placements = {ax: placements[ax] for ax in requested}  # the axes in their table order
     return Design(placements=placements, controller=controller, model=model)
 
 

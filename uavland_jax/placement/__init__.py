@@ -13,7 +13,7 @@ from uavland_jax.placement.diagnostics import (
     diagnose,
     reason_names,
 )
-from uavland_jax.placement.kernel import placement_pallas
+from uavland_jax.placement.kernel import placement_pallas, placement_pallas_many
 from uavland_jax.placement.roppenecker import PAPER_ZERO_STATES, place
 
 __all__ = [
@@ -31,5 +31,6 @@ __all__ = [
     "diagnose",
     "place",
     "placement_pallas",
+    "placement_pallas_many",
     "reason_names",
 ]

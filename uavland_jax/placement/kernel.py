@@ -1,5 +1,11 @@
 """Ackermann's formula and the placement diagnostics as one fused Pallas kernel per design block.
 
+One kernel per signature (n states, p inputs, K given or not): `placement_pallas_many` puts the
+problems of one signature on the lanes of one kernel, so a design compiles one kernel per distinct
+axis shape, not one per axis (`controllers.design`: model-free 1, coupled 2, decoupling 2; with the
+exact model decoupling x, y stay on XLA and z, psi share 1). That is expected to cut the compile
+time on the GPU, where each Triton kernel compiles slowly; not measured yet.
+
 Why: the XLA path (`acker`, `diagnose`) is written on `(..., n, n)` arrays; on a GPU XLA runs it
 as tens of kernels (each small product, elimination step and reduction its own), each reading and
 writing the whole batch of matrices, so the coupled design reached ~1.9e7 designs/s on an H100
@@ -219,13 +225,91 @@ def _kernel(n: int, p: int, given_K: bool, *refs):
         ref[...] = val
 
 
-def _lanes(x: jax.Array, batch: tuple[int, ...], trailing: int, size: int) -> list[jax.Array]:
-    """Entries of (..., *trailing) as padded flat (size,) arrays, C order of the trailing axes."""
+def _lanes(x: jax.Array, batch: tuple[int, ...], trailing: int) -> list[jax.Array]:
+    """Entries of (..., *trailing) as flat (prod(batch),) arrays, C order of the trailing axes."""
     x = jnp.broadcast_to(x, (*batch, *x.shape[x.ndim - trailing:]))
     x = x.reshape(math.prod(batch), -1)
-    N = x.shape[0]
-    x = jnp.pad(x, ((0, size - N), (0, 0)), constant_values=1.0)
     return [x[:, k] for k in range(x.shape[1])]
+
+
+Problem = tuple[jax.Array, jax.Array, jax.Array, jax.Array | None]  # A, B, poles, K or None
+
+
+def placement_pallas_many(problems: dict[str, Problem], interpret: bool | None = None) -> dict[str, Placement]:
+    """`placement_pallas` on several problems, one Pallas kernel per signature (n, p, K given).
+
+    The problems of one signature share a kernel: their designs are concatenated along the lane
+    axis (each problem's batch broadcast and flattened), and the outputs split back, so every
+    result equals `placement_pallas` on that problem alone. Each kernel is named
+    `placement_n{n}_p{p}`, with `_K` when K is given.
+
+    Args:
+      problems: name -> (A, B, poles, K or None), each as `placement_pallas`'s arguments; batch
+        shapes may differ between problems.
+      interpret: run Pallas' interpreter (default: on any backend but the GPU).
+
+    Returns:
+      name -> Placement, in the order of `problems`.
+    """
+    if interpret is None:
+        interpret = jax.default_backend() != "gpu"
+    members: dict[tuple[int, int, bool], list[str]] = {}
+    lanes, batches, gains = {}, {}, {}
+    for name, (A, B, poles, K) in problems.items():
+        A = jnp.asarray(A, jnp.float64)
+        B = jnp.asarray(B, jnp.float64)
+        poles = jnp.asarray(poles)
+        K = None if K is None else jnp.asarray(K, jnp.float64)
+        n, p = A.shape[-1], B.shape[-1]
+        shapes = [A.shape[:-2], B.shape[:-2], poles.shape[:-1]] + ([K.shape[:-2]] if K is not None else [])
+        batch = jnp.broadcast_shapes(*shapes)
+        ins = _lanes(A, batch, 2) + _lanes(B, batch, 2)
+        ins += _lanes(jnp.real(poles).astype(jnp.float64), batch, 1)
+        ins += _lanes(jnp.imag(poles).astype(jnp.float64), batch, 1)
+        if K is not None:
+            ins += _lanes(K, batch, 2)
+        members.setdefault((n, p, K is not None), []).append(name)
+        lanes[name], batches[name], gains[name] = ins, batch, K
+    results = {}
+    for (n, p, given_K), names in members.items():
+        sizes = [math.prod(batches[m]) for m in names]
+        N = sum(sizes)
+        size = max(BLOCK, -(-N // BLOCK) * BLOCK)
+        # member after member along the lanes, padded with ones to whole blocks
+        ins = [jnp.pad(jnp.concatenate([lanes[m][k] for m in names]), (0, size - N), constant_values=1.0)
+               for k in range(n_inputs(n, p, given_K))]
+        f64 = jax.ShapeDtypeStruct((size,), jnp.float64)
+        i32 = jax.ShapeDtypeStruct((size,), jnp.int32)
+        n_f64, n_i32 = n_outputs(n, given_K)
+        out_shape = [f64] * n_f64 + [i32] * n_i32
+        spec = pl.BlockSpec((BLOCK,), lambda i: (i,))
+        outs = pl.pallas_call(
+            functools.partial(_kernel, n, p, given_K), out_shape=out_shape, grid=(size // BLOCK,),
+            in_specs=[spec] * len(ins), out_specs=[spec] * len(out_shape), interpret=interpret,
+            # Triton, not Mosaic GPU (jax's default for pallas_call on CUDA): Mosaic's copies have no float64
+            compiler_params=pltriton.CompilerParams(num_warps=BLOCK // 32, num_stages=1),
+            name=f"placement_n{n}_p{p}" + ("_K" if given_K else ""),
+        )(*ins)
+        start = 0
+        for m, count in zip(names, sizes, strict=True):
+            results[m] = _placement(n, p, batches[m], gains[m], [o[start:start + count] for o in outs])
+            start += count
+    return {name: results[name] for name in problems}
+
+
+def _placement(n: int, p: int, batch: tuple[int, ...], K: jax.Array | None, outs: list[jax.Array]) -> Placement:
+    """One problem's `Placement` from its (prod(batch),) slices of the kernel's outputs."""
+    outs = [o.reshape(batch) for o in outs]
+    if K is None:
+        K = jnp.stack(outs[:n], axis=-1)[..., None, :]
+        outs = outs[n:]
+    else:
+        K = jnp.broadcast_to(K, (*batch, p, n))
+    req = jnp.stack(outs[: n + 1], axis=-1)
+    ach = jnp.stack(outs[n + 1: 2 * n + 2], axis=-1)
+    err, ctrb, alpha, stable, reason = outs[2 * n + 2:]
+    return Placement(K=K, coeffs_requested=req, coeffs_achieved=ach, pole_error=err, ctrb=ctrb,
+                     alpha=alpha, stable=stable.astype(bool), ok=reason == Reason.OK, reason=reason)
 
 
 def placement_pallas(A: jax.Array, B: jax.Array, poles: jax.Array, K: jax.Array | None = None,
@@ -240,43 +324,8 @@ def placement_pallas(A: jax.Array, B: jax.Array, poles: jax.Array, K: jax.Array 
     Returns:
       Placement, float64, equal to the XLA path's to rounding.
     """
-    A = jnp.asarray(A, jnp.float64)
-    B = jnp.asarray(B, jnp.float64)
-    poles = jnp.asarray(poles)
-    n, p = A.shape[-1], B.shape[-1]
-    shapes = [A.shape[:-2], B.shape[:-2], poles.shape[:-1]] + ([jnp.shape(K)[:-2]] if K is not None else [])
-    batch = jnp.broadcast_shapes(*shapes)
-    N = math.prod(batch)
-    size = max(BLOCK, -(-N // BLOCK) * BLOCK)
-    ins = _lanes(A, batch, 2, size) + _lanes(B, batch, 2, size)
-    ins += _lanes(jnp.real(poles).astype(jnp.float64), batch, 1, size)
-    ins += _lanes(jnp.imag(poles).astype(jnp.float64), batch, 1, size)
-    if K is not None:
-        ins += _lanes(jnp.asarray(K, jnp.float64), batch, 2, size)
-    f64 = jax.ShapeDtypeStruct((size,), jnp.float64)
-    i32 = jax.ShapeDtypeStruct((size,), jnp.int32)
-    n_f64, n_i32 = n_outputs(n, K is not None)
-    out_shape = [f64] * n_f64 + [i32] * n_i32
-    if interpret is None:
-        interpret = jax.default_backend() != "gpu"
-    spec = pl.BlockSpec((BLOCK,), lambda i: (i,))
-    outs = pl.pallas_call(
-        functools.partial(_kernel, n, p, K is not None), out_shape=out_shape, grid=(size // BLOCK,),
-        in_specs=[spec] * len(ins), out_specs=[spec] * len(out_shape), interpret=interpret,
-        # Triton, not Mosaic GPU (jax's default for pallas_call on CUDA): Mosaic's copies have no float64
-        compiler_params=pltriton.CompilerParams(num_warps=BLOCK // 32, num_stages=1),
-        name=f"placement_n{n}_p{p}",
-    )(*ins)
-    outs = [o[:N].reshape(batch) for o in outs]
-    if K is None:
-        K = jnp.stack(outs[:n], axis=-1)[..., None, :]
-        outs = outs[n:]
-    else:
-        K = jnp.broadcast_to(jnp.asarray(K, jnp.float64), (*batch, p, n))
-    req = jnp.stack(outs[: n + 1], axis=-1)
-    ach = jnp.stack(outs[n + 1: 2 * n + 2], axis=-1)
-    err, ctrb, alpha, stable, reason = outs[2 * n + 2:]
-    return Placement(K=K, coeffs_requested=req, coeffs_achieved=ach, pole_error=err, ctrb=ctrb,
-                     alpha=alpha, stable=stable.astype(bool), ok=reason == Reason.OK, reason=reason)
+    return placement_pallas_many({"": (A, B, poles, K)}, interpret=interpret)[""]
 
-__all__ = ["BLOCK", "lanes_of", "n_inputs", "n_outputs", "placement_lanes", "placement_pallas"]
+
+__all__ = ["BLOCK", "lanes_of", "n_inputs", "n_outputs", "placement_lanes", "placement_pallas",
+           "placement_pallas_many"]
