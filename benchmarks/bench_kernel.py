@@ -26,9 +26,11 @@ from bench_design import random_plants, timed  # noqa: E402
 
 import uavland_jax as ul  # noqa: E402
 
-# (n states, p inputs, K given) of each kernel a design calls, per controller (controllers.design)
-KERNELS = {"model_free": [(3, 1, False)] * 3, "coupled": [(5, 1, False)] * 2 + [(3, 1, False)],
-           "decoupling": [(6, 2, True)] * 2 + [(3, 1, False)] * 2}
+# (n states, p inputs, K given) of each axis a design places with the kernel, per controller
+# (controllers.design, paper model); the axes of one signature share one kernel
+# (placement_pallas_many), so a design compiles len(set(AXES[c])) kernels
+AXES = {"model_free": [(3, 1, False)] * 3, "coupled": [(5, 1, False)] * 2 + [(3, 1, False)],
+        "decoupling": [(6, 2, True)] * 2 + [(3, 1, False)] * 2}
 H100_FP64 = 34e12  # [op/s] FP64 without tensor cores, SXM (NVIDIA's datasheet)
 H100_BW = 3.35e12  # [B/s] HBM3, SXM
 
@@ -46,13 +48,14 @@ def _count(jaxpr, mult: int = 1) -> int:
 
 
 def kernel_cost(controller: str) -> tuple[int, int]:
-    """(elementwise operations, bytes read and written) per design in the kernels of a design:
+    """(elementwise operations, bytes read and written) per design in the kernels of a design, summed
+    over its axes (each axis is a lane of its signature's kernel):
     every jaxpr equation of the lane code once per lane (loops times their trip count), a lower
     bound on instructions (a division or square root is several)."""
     from uavland_jax.placement import kernel
 
     ops = nbytes = 0
-    for n, p, given in KERNELS[controller]:
+    for n, p, given in AXES[controller]:
         n_in = kernel.n_inputs(n, p, given)
         jaxpr = jax.make_jaxpr(lambda *xs, n=n, p=p, given=given: kernel.lanes_of(n, p, given, list(xs)))
         ops += _count(jaxpr(*[jax.numpy.ones(8) for _ in range(n_in)]).jaxpr)
@@ -91,7 +94,7 @@ def main() -> None:
     for c in args.controllers:
         ops, nbytes = kernel_cost(c)
         floor = max(ops / H100_FP64, nbytes / H100_BW)
-        print(f"{c:<11} kernels: {ops} elementwise ops and {nbytes} B per design; H100 floor "
+        print(f"{c:<11} {len(set(AXES[c]))} kernel(s): {ops} elementwise ops and {nbytes} B per design; H100 floor "
               f"{1 / floor:.3g} designs/s ({'compute' if ops / H100_FP64 > nbytes / H100_BW else 'memory'} bound)",
               flush=True)
     for n in args.sizes:
