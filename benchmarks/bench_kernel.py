@@ -22,7 +22,7 @@ import jax
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from bench_design import random_plants, timed  # noqa: E402
+from bench_design import coupled_models_numpy, peer_python_control, random_plants, timed  # noqa: E402
 
 import uavland_jax as ul  # noqa: E402
 
@@ -85,6 +85,8 @@ def main() -> None:
     ap.add_argument("--sizes", type=int, nargs="+", default=[1000, 10000])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--controllers", nargs="+", default=list(ul.CONTROLLERS))
+    ap.add_argument("--cap-python-control", type=int, default=300,
+                    help="coupled designs done by python-control's acker in a loop (the peer), 0: none")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     jax.config.update("jax_enable_x64", True)
@@ -121,6 +123,19 @@ def main() -> None:
                 print(f"{n:>10} {c:<11} pallas/xla speedup {row['speedup']:.2f}x; K rel diff "
                       f"{row['K_rel_diff']:.1e}; reason differs for {row['reason_flips']:.1e} of designs",
                       flush=True)
+            if c == "coupled" and "pallas" in outs and args.cap_python_control > 0:
+                # the peer a user would use instead, on the first designs of the same batch, in this run
+                k = min(n, args.cap_python_control)
+                sub = jax.tree.map(lambda x, k=k: x[:k], plant.broadcast())
+                pc_per, K2_pc = peer_python_control(coupled_models_numpy(sub), k)
+                K2 = np.asarray(outs["pallas"].K["x"][:k, 0])
+                row["python_control_per_s"] = 1 / pc_per
+                row["python_control_designs"] = k
+                row["K2_vs_python_control"] = float(np.max(np.abs(K2 - K2_pc) / np.maximum(np.abs(K2_pc), 1.0)))
+                row["pallas_over_python_control"] = (n / row["pallas_s"]) * pc_per
+                print(f"{n:>10} {c:<11} python-control acker loop ({k} designs, rate extrapolated to {n}): "
+                      f"{1 / pc_per:.3g} designs/s; pallas/python-control {row['pallas_over_python_control']:.3g}x; "
+                      f"K2 vs python-control max rel {row['K2_vs_python_control']:.1e}", flush=True)
             rows.append(row)
             if args.out:  # after every case, so a run cut off keeps what it finished
                 Path(args.out).write_text(json.dumps(dict(device=str(dev), jax=jax.__version__, rows=rows), indent=1))

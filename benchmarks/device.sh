@@ -3,6 +3,7 @@
 #
 #   bash benchmarks/device.sh OUT_DIR STAGE...      STAGE in: design profile hinge peers sweep mjx tune
 #                                                   design-big profile-1e6 mjx-big kernel sweep-pallas
+#                                                   sweep-pallas-coupled
 #
 # Run from the repository root on a machine whose Python lacks mujoco / pydantic / control: the
 # wheels in .whl/ and .whl_extra/ (cp312; how to fetch them: reports/benchmarks.md) are installed
@@ -34,10 +35,12 @@ for stage in "$@"; do
     peers) timeout 150 python3 benchmarks/bench_peers.py --sizes 1000000 --hinge-sizes 100000 --steps 500 \
               --cap 100000 --hinge-cap 1000 --repeats 2 --json "$OUT/peers.json" ;;
     sweep) timeout 100 python3 benchmarks/bench_sweep.py --repeat 2 ;;
-    sweep-pallas) timeout 100 python3 benchmarks/bench_sweep.py --repeat 2 --backend pallas ;;
-    kernel) timeout 150 python3 benchmarks/bench_kernel.py --sizes 1000000 10000000 --repeats 3 \
-              --controllers coupled decoupling model_free --out "$OUT/kernel.json" ;;
-    mjx) timeout 270 python3 benchmarks/bench_mjx.py --out "$OUT" --batches 1024 4096 16384 65536 \
+    sweep-pallas) timeout 240 python3 benchmarks/bench_sweep.py --repeat 2 --backend pallas ;;
+    sweep-pallas-coupled) timeout 120 python3 benchmarks/bench_sweep.py --repeat 2 --backend pallas \
+              --controllers coupled ;;
+    kernel) timeout 220 python3 benchmarks/bench_kernel.py --sizes 1000000 10000000 --repeats 3 \
+              --controllers decoupling model_free coupled --out "$OUT/kernel.json" ;;
+    mjx) timeout 320 python3 benchmarks/bench_mjx.py --out "$OUT" --batches 1024 4096 16384 65536 \
               --batches64 1024 4096 16384 65536 --ticks 1000 --c-procs "$(nproc)" --c-ticks 2000 ;;
     design-big) timeout 140 python3 benchmarks/bench_design.py --sizes 1000000 10000000 --repeats 3 \
               --cap-python-control 300 --cap-numpy 30000 --out "$OUT/design.json" ;;
