@@ -6,7 +6,8 @@
 Prints one JSON line: the device, the plan, and
   eval_designs_per_s   jitted chunk evaluation only (parameters generated on the device, results
                        left there), best of `--repeat` timed chunks after compilation;
-  d2h_designs_per_s    evaluation plus the copy of every column to the host;
+  d2h_designs_per_s    evaluation plus the copy of the stored columns to the host, as the runner
+                       makes it (one copy per dtype);
   write_designs_per_s  building the arrow table and writing one chunk file (host side only);
   e2e_designs_per_s    `uavland_jax.sweep.run` into a fresh folder (compilation excluded: the
                        chunk functions compiled above are memoised and reused), evaluation
@@ -78,13 +79,13 @@ def main() -> None:
         return min(times)
 
     eval_s = best(lambda: jax.block_until_ready({c: compiled(c, 0) for c in compiled.cases}))
-    # as the runner does it (`runner._columns`): one device_get of all columns of a case
-    d2h_s = best(lambda: {c: jax.device_get(compiled(c, 0)) for c in compiled.cases})
+    # as the runner does it (`runner._columns`): the stored columns, one copy per dtype (`runner.to_host`)
+    d2h_s = best(lambda: {c: runner_mod._columns(space, c, compiled(c, 0), 0, chunk) for c in compiled.cases})
     tmp = Path(tempfile.mkdtemp(prefix="bench_sweep_"))
     try:
-        table = runner_mod.chunk_table(space, compiled, outs, 0, chunk)
-        write_s = best(lambda: write_table(tmp / "part.parquet", runner_mod.chunk_table(
-            space, compiled, outs, 0, chunk), config.run.compression))
+        host = {c: runner_mod._columns(space, c, outs[c], 0, chunk) for c in compiled.cases}
+        table = runner_mod.host_table(host)
+        write_s = best(lambda: write_table(tmp / "part.parquet", runner_mod.host_table(host), config.run.compression))
         chunk_bytes = (tmp / "part.parquet").stat().st_size
         result = {
             "device": f"{jax.local_devices()[0].device_kind} x{len(jax.local_devices())}",

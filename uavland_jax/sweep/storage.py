@@ -77,11 +77,27 @@ def atomic_write_bytes(path: Path, data: bytes) -> None:
     _fsync_dir(path.parent)
 
 
+def dictionary_columns(schema: pa.Schema) -> list[str]:
+    """Columns given parquet's dictionary encoding: the categorical, small-integer and boolean ones.
+
+    A float column (parameters, gains, diagnostics) is stored plain: a swept one is nearly all
+    distinct values, so its dictionary page only fills up and falls back to plain encoding, and
+    building it took about half the writing time of a chunk (README, "Sweeps at scale"). A float
+    column that a config holds fixed is then ~5% of its raw size after snappy instead of a few bytes,
+    which makes wide chunk files up to ~17% larger; narrow ones (`run.columns`) come out the same.
+    """
+    def small(t: pa.DataType) -> bool:
+        return pa.types.is_dictionary(t) or pa.types.is_boolean(t) or (pa.types.is_integer(t) and t.bit_width <= 16)
+
+    return [f.name for f in schema if small(f.type)]
+
+
 def write_table(path: Path, table: pa.Table, compression: str = "snappy") -> None:
     """Write a parquet file atomically (temporary name, fsync, rename, fsync the folder)."""
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     with open(tmp, "wb") as f:
-        pq.write_table(table, f, compression=None if compression == "none" else compression)
+        pq.write_table(table, f, compression=None if compression == "none" else compression,
+                       use_dictionary=dictionary_columns(table.schema))
         f.flush()
         os.fsync(f.fileno())
     os.replace(tmp, path)
@@ -266,6 +282,7 @@ __all__ = [
     "atomic_write_bytes",
     "attach",
     "clean_temporaries",
+    "dictionary_columns",
     "done_chunks",
     "finish",
     "load",
