@@ -3,7 +3,7 @@
 #
 #   bash benchmarks/device.sh OUT_DIR STAGE...      STAGE in: design profile hinge peers sweep mjx tune
 #                                                   design-big profile-1e6 mjx-big kernel sweep-pallas
-#                                                   sweep-pallas-coupled
+#                                                   sweep-pallas-coupled sweep-model-free
 #
 # Run from the repository root on a machine whose Python lacks mujoco / pydantic / control: the
 # wheels in .whl/ and .whl_extra/ (cp312; how to fetch them: reports/benchmarks.md) are installed
@@ -38,6 +38,8 @@ for stage in "$@"; do
     sweep-pallas) timeout 240 python3 benchmarks/bench_sweep.py --repeat 2 --backend pallas ;;
     sweep-pallas-coupled) timeout 120 python3 benchmarks/bench_sweep.py --repeat 2 --backend pallas \
               --controllers coupled ;;
+    sweep-model-free) timeout 120 python3 benchmarks/bench_sweep.py --repeat 2 --controllers model_free \
+              --designs 4194304 --chunk-size 1048576 ;;
     kernel) timeout 220 python3 benchmarks/bench_kernel.py --sizes 1000000 10000000 --repeats 3 \
               --controllers decoupling model_free coupled --out "$OUT/kernel.json" ;;
     mjx) timeout 320 python3 benchmarks/bench_mjx.py --out "$OUT" --batches 1024 4096 16384 65536 \
