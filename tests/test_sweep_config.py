@@ -136,7 +136,7 @@ def test_good_config_round_trip():
 
 # the sweep configs of this module (tune_*.toml in the same folder are tuner configs)
 EXAMPLES = ["paper", "paper_hinge", "stability_region", "poles_model_free", "poles_coupled",
-            "poles_decoupling", "robustness", "million", "mjx_check"]
+            "poles_decoupling", "robustness", "million", "mjx_check", "pareto_model_free", "pareto_coupled_exact"]
 
 
 @pytest.mark.parametrize("path", [SWEEPS / f"{n}.toml" for n in EXAMPLES], ids=lambda p: p.name)
