@@ -7,7 +7,7 @@ Prints one JSON line: the device, the plan, and
   eval_designs_per_s   jitted chunk evaluation only (parameters generated on the device, results
                        left there), best of `--repeat` timed chunks after compilation;
   d2h_designs_per_s    evaluation plus the copy of the stored columns to the host, as the runner
-                       makes it (one copy per dtype);
+                       makes it;
   write_designs_per_s  building the arrow table and writing one chunk file (host side only);
   e2e_designs_per_s    `uavland_jax.sweep.run` into a fresh folder (compilation excluded: the
                        chunk functions compiled above are memoised and reused), evaluation
@@ -79,7 +79,7 @@ def main() -> None:
         return min(times)
 
     eval_s = best(lambda: jax.block_until_ready({c: compiled(c, 0) for c in compiled.cases}))
-    # as the runner does it (`runner._columns`): the stored columns, one copy per dtype (`runner.to_host`)
+    # as the runner does it (`runner._columns`): one device_get of the stored columns of a case
     d2h_s = best(lambda: {c: runner_mod._columns(space, c, compiled(c, 0), 0, chunk) for c in compiled.cases})
     tmp = Path(tempfile.mkdtemp(prefix="bench_sweep_"))
     try:

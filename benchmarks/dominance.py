@@ -67,7 +67,7 @@ def main() -> None:
     ratios = np.stack([done[k].to_numpy() / float(p[k]) for k in args.metrics])
     done["worst_ratio"] = ratios.max(axis=0)
     dominating = int(np.sum(np.all(ratios < 1.0, axis=0)))
-    params = [c for c in data.get("params", {})]
+    params = list(data.get("params", {}))
     lines = [f"# Dominance over the paper's poles: `{Path(args.config).name}`", "",
              f"Command: `python benchmarks/dominance.py {args.config} --out {args.out}"
              + (f" --md {args.md}" if args.md else "") + f"` ({timing}).", "",

@@ -315,21 +315,6 @@ def test_rollouts_fly_the_evaluation_plant(tmp_path):
     assert not np.allclose(np.asarray(on_eval.mse_pos), np.asarray(on_nominal.mse_pos), rtol=1e-6)
 
 
-def test_to_host_copies_every_column_by_dtype_group():
-    import jax.numpy as jnp
-
-    from uavland_jax.sweep.runner import to_host
-
-    cols = {"a": jnp.arange(5.0), "ok": jnp.array([True, False, True, True, False]),
-            "b": jnp.linspace(0.0, 1.0, 5), "status": jnp.arange(5, dtype=jnp.int8),
-            "reason": jnp.arange(5, dtype=jnp.int32), "c": -jnp.arange(5.0)}
-    host = to_host(cols)
-    assert list(host) == list(cols)  # the columns' order is kept
-    for name, value in cols.items():
-        assert host[name].dtype == value.dtype, name
-        np.testing.assert_array_equal(host[name], np.asarray(value), err_msg=name)
-
-
 def test_chunk_files_dictionary_encode_only_small_columns(reference):
     import pyarrow.parquet as pq
 

@@ -92,29 +92,6 @@ class _Compiled:
         return self.fns[case](jnp.int64(start), self.table)
 
 
-@jax.jit
-def _stack(columns: tuple[jax.Array, ...]) -> jax.Array:
-    return jnp.stack(columns)
-
-
-def to_host(columns: dict[str, jax.Array]) -> dict[str, np.ndarray]:
-    """The columns on the host, copied as one (k, B) array per dtype rather than one per column.
-
-    Each device-to-host copy has a fixed cost; a chunk of the million-design sweep has ~40 columns,
-    and column by column its copy ran at 0.4 GB/s on an H100 (README, "Sweeps at scale"). The
-    stacking is one small device-side kernel per dtype; the host columns are row views of the
-    copied arrays.
-    """
-    groups: dict[tuple, list[str]] = {}
-    for name, value in columns.items():
-        groups.setdefault((str(value.dtype), value.shape), []).append(name)
-    names = list(groups.values())
-    # one device_get of all groups: every copy starts before the first is waited for
-    host = jax.device_get([_stack(tuple(columns[k] for k in group)) for group in names])
-    out = {name: rows[i] for group, rows in zip(names, host, strict=True) for i, name in enumerate(group)}
-    return {name: out[name] for name in columns}
-
-
 def _columns(space: DesignSpace, case: Case, out: dict[str, jax.Array], start: int,
              n: int) -> dict[str, np.ndarray]:
     """Host columns of one case of one chunk, padding dropped, in output order."""
@@ -122,7 +99,8 @@ def _columns(space: DesignSpace, case: Case, out: dict[str, jax.Array], start: i
     selected = {k: v for k, v in out.items()
                 if keep is None or k in ("ok", "status") or k in space.columns
                 or any(fnmatch.fnmatchcase(k, p) for p in keep)}
-    host = {k: np.asarray(v)[:n] for k, v in to_host(selected).items()}
+    # one device_get: every column's copy to the host starts before the first is waited for
+    host = {k: np.asarray(v)[:n] for k, v in jax.device_get(selected).items()}
     cols: dict[str, np.ndarray] = {
         "design": np.arange(start, start + n, dtype=np.int64),
         "controller": np.zeros(n, np.int8),
@@ -357,4 +335,4 @@ def dry_run(config: SweepConfig, devices: list[Any] | None = None, time_it: bool
     return "\n".join(lines)
 
 
-__all__ = ["Progress", "chunk_table", "dry_run", "host_table", "plan", "run", "to_host"]
+__all__ = ["Progress", "chunk_table", "dry_run", "host_table", "plan", "run"]
