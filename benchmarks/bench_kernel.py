@@ -35,33 +35,39 @@ H100_FP64 = 34e12  # [op/s] FP64 without tensor cores, SXM (NVIDIA's datasheet)
 H100_BW = 3.35e12  # [B/s] HBM3, SXM
 
 
-def _count(jaxpr, mult: int = 1) -> int:
+SLOW = ("div", "sqrt", "rsqrt")  # several FP64 instructions each on a GPU (Newton iterations)
+
+
+def _count(jaxpr, mult: int = 1, slow: bool = False) -> int:
+    """Equations of a jaxpr, loops times their trip count; only divisions and roots if `slow`."""
     total = 0
     for e in jaxpr.eqns:
         if e.primitive.name == "scan":
-            total += _count(e.params["jaxpr"].jaxpr, mult * e.params["length"])
+            total += _count(e.params["jaxpr"].jaxpr, mult * e.params["length"], slow)
         elif "jaxpr" in e.params:
-            total += _count(getattr(e.params["jaxpr"], "jaxpr", e.params["jaxpr"]), mult)
-        else:
+            total += _count(getattr(e.params["jaxpr"], "jaxpr", e.params["jaxpr"]), mult, slow)
+        elif not slow or e.primitive.name in SLOW:
             total += mult
     return total
 
 
-def kernel_cost(controller: str) -> tuple[int, int]:
-    """(elementwise operations, bytes read and written) per design in the kernels of a design, summed
-    over its axes (each axis is a lane of its signature's kernel):
-    every jaxpr equation of the lane code once per lane (loops times their trip count), a lower
-    bound on instructions (a division or square root is several)."""
+def kernel_cost(controller: str) -> tuple[int, int, int]:
+    """(elementwise operations, of them divisions and square roots, bytes read and written) per
+    design in the kernels of a design, summed over its axes (each axis is a lane of its
+    signature's kernel): every jaxpr equation of the lane code once per lane (loops times their
+    trip count), a lower bound on instructions (a division or square root is several)."""
     from uavland_jax.placement import kernel
 
-    ops = nbytes = 0
+    ops = slow = nbytes = 0
     for n, p, given in AXES[controller]:
         n_in = kernel.n_inputs(n, p, given)
         jaxpr = jax.make_jaxpr(lambda *xs, n=n, p=p, given=given: kernel.lanes_of(n, p, given, list(xs)))
-        ops += _count(jaxpr(*[jax.numpy.ones(8) for _ in range(n_in)]).jaxpr)
+        jx = jaxpr(*[jax.numpy.ones(8) for _ in range(n_in)]).jaxpr
+        ops += _count(jx)
+        slow += _count(jx, slow=True)
         n_f64, n_i32 = kernel.n_outputs(n, given)
         nbytes += 8 * (n_in + n_f64) + 4 * n_i32
-    return ops, nbytes
+    return ops, slow, nbytes
 
 
 def compare(a: ul.Design, b: ul.Design) -> tuple[float, float]:
@@ -94,9 +100,10 @@ def main() -> None:
     print(f"device: {getattr(dev, 'device_kind', dev.platform)}; jax {jax.__version__}; float64", flush=True)
     rows = []
     for c in args.controllers:
-        ops, nbytes = kernel_cost(c)
+        ops, slow, nbytes = kernel_cost(c)
         floor = max(ops / H100_FP64, nbytes / H100_BW)
-        print(f"{c:<11} {len(set(AXES[c]))} kernel(s): {ops} elementwise ops and {nbytes} B per design; H100 floor "
+        print(f"{c:<11} {len(set(AXES[c]))} kernel(s): {ops} elementwise ops ({slow} divisions or roots) and "
+              f"{nbytes} B per design; H100 floor "
               f"{1 / floor:.3g} designs/s ({'compute' if ops / H100_FP64 > nbytes / H100_BW else 'memory'} bound)",
               flush=True)
     for n in args.sizes:

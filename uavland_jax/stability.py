@@ -163,6 +163,25 @@ def _is_hurwitz_columns(c: list[jax.Array]) -> jax.Array:
     return ok & functools.reduce(jnp.logical_and, [jnp.isfinite(x) for x in c])
 
 
+def _is_hurwitz_monic(c: list[jax.Array]) -> jax.Array:
+    """Routh-Hurwitz on finite coefficients with c[0] = 1: True where the first column is positive.
+
+    The bisection's test (`hurwitz_columns`), with a third of the work of `_routh_columns`: no
+    normalisation (the Taylor shift keeps c[0] = 1), one division per row (entry k of the next row
+    is p_k - (prev_0 / cur_0) q_k, the same number as (cur_0 p_k - prev_0 q_k) / cur_0), and only
+    the structurally non-zero entries of each row. A division costs several FP64 operations on a
+    GPU, and the test runs once per bisection step.
+    """
+    prev, cur = c[0::2], c[1::2]  # rows of length n // 2 + 1 and (n + 1) // 2
+    ok = cur[0] > 0
+    for _ in range(len(c) - 2):
+        r = prev[0] / cur[0]
+        nxt = [prev[k] - r * cur[k] if k < len(cur) else prev[k] for k in range(1, len(prev))]
+        prev, cur = cur, nxt
+        ok = ok & (cur[0] > 0)
+    return ok
+
+
 def is_hurwitz(coeffs: jax.Array) -> jax.Array:
     """Routh-Hurwitz: True where every root has a strictly negative real part."""
     return _is_hurwitz_columns(list(jnp.moveaxis(jnp.asarray(coeffs), -1, 0)))
@@ -189,11 +208,14 @@ def root_bound(coeffs: jax.Array) -> jax.Array:
 def hurwitz(coeffs: jax.Array, iterations: int = 60) -> Hurwitz:
     """Routh-Hurwitz stability test with a numeric margin, batched, no root finding.
 
-    The margin is the decay rate alpha = -max Re(s_i): the largest shift a for which
-    p(s - a) is still Hurwitz, found by `iterations` bisection steps on [-R, R] with R the
-    Cauchy root bound, so its absolute resolution is R 2^-iterations. For repeated roots the
-    Routh test near the boundary is ill-conditioned and alpha is good to ~eps^(1/k) relative,
-    k the multiplicity (tests state the tolerance).
+    The margin is the decay rate alpha = -max Re(s_i): the largest shift a for which p(s - a) is
+    still Hurwitz, found by `iterations` bisection steps. The bracket is [0, m] where p is stable
+    and [-R, min(0, m)] where it is not, with m = c_1 / (n c_0) = -mean(Re s_i) >= alpha and R
+    the Cauchy root bound. Its width W is at most R, so the absolute resolution is W 2^-iterations.
+    The Routh test resolves alpha finer than R eps: with 52 steps instead of 60, the median
+    relative error on random 6x6 systems (against eigenvalues) was 100x larger. For repeated
+    roots the Routh test near the boundary is ill-conditioned and alpha is good to ~eps^(1/k)
+    relative, k the multiplicity (tests state the tolerance).
 
     Args:
       coeffs: (..., n + 1) real, descending powers.
@@ -214,18 +236,23 @@ def hurwitz_columns(c: list[jax.Array], iterations: int = 60) -> tuple[jax.Array
     placement kernel (`placement.kernel`) alike.
     """
     stable = _is_hurwitz_columns(c)
+    n = len(c) - 1
     R = 1.0 + functools.reduce(jnp.maximum, [jnp.abs(ck / c[0]) for ck in c[1:]])  # `root_bound`
     finite = functools.reduce(jnp.logical_and, [jnp.isfinite(ck) for ck in c]) & jnp.isfinite(R)
     R = jnp.where(finite, R, 1.0)
-    columns = [jnp.where(finite, ck, 1.0) for ck in c]  # per-coefficient arrays: the loop body stays elementwise
+    # monic, per-coefficient arrays: the loop body stays elementwise
+    columns = [jnp.where(finite, ck / c[0], 1.0) for ck in c]
+    mean = columns[1] / n  # alpha <= -mean(Re s_i) = c_1 / (n c_0)
+    lo = jnp.where(stable, 0.0, -R)
+    hi = jnp.where(stable, mean, jnp.minimum(0.0, mean))
 
     def step(_, bounds):
         lo, hi = bounds  # invariant: p(s - lo) Hurwitz, p(s - hi) not
         mid = 0.5 * (lo + hi)
-        ok = _is_hurwitz_columns(_taylor_shift_columns(columns, mid))
+        ok = _is_hurwitz_monic(_taylor_shift_columns(columns, mid))
         return jnp.where(ok, mid, lo), jnp.where(ok, hi, mid)
 
-    lo, hi = jax.lax.fori_loop(0, iterations, step, (-R, R))
+    lo, hi = jax.lax.fori_loop(0, iterations, step, (lo, hi))
     return stable, jnp.where(finite, 0.5 * (lo + hi), jnp.nan)
 
 
