@@ -1,0 +1,123 @@
+"""Profile of the Pallas placement kernels on a GPU: time, registers and spills per kernel (issue 8).
+
+For each kernel signature (n states, p inputs, K given) that `controllers.design` uses, one jitted
+`placement_pallas_many` call on `--size` random problems (lanes) is timed (warm-up excluded,
+median of repeats, block_until_ready). XLA dumps the PTX of every module it compiles
+(`--xla_dump_to`); `ptxas -v` (from the CUDA wheels jax installs, or PATH) then reports each
+kernel's registers per thread, spill stores and loads, and stack frame: a thread that needs more
+than 255 registers spills to local memory, and the registers per thread bound how many warps an SM
+keeps in flight (65,536 registers per SM on an H100).
+
+    python benchmarks/kernel_ptx.py --size 1000000 --out kernel_ptx.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+SIGNATURES = [(6, 2, True), (5, 1, False), (3, 1, False), (3, 1, True)]
+
+
+def find_ptxas() -> str | None:
+    """The ptxas of the CUDA wheels jax uses (the one XLA compiles with), else the one on PATH."""
+    for root in sys.path:
+        for pattern in ("nvidia/*/bin/ptxas", "nvidia/*/*/bin/ptxas"):
+            hits = glob.glob(os.path.join(root, pattern))
+            if hits:
+                return hits[0]
+    return shutil.which("ptxas")
+
+
+def ptxas_report(ptxas: str, ptx: Path, arch: str) -> list[dict]:
+    """Per entry function of one PTX file: registers, spill bytes, stack frame."""
+    res = subprocess.run([ptxas, "-v", f"--gpu-name={arch}", str(ptx), "-o", os.devnull],
+                         capture_output=True, text=True)
+    rows, name = [], None
+    for line in (res.stderr + res.stdout).splitlines():
+        m = re.search(r"Compiling entry function '([^']+)'", line)
+        if m:
+            name = m.group(1)
+        m = re.search(r"(\d+) bytes stack frame, (\d+) bytes spill stores, (\d+) bytes spill loads", line)
+        if m and name:
+            rows.append(dict(kernel=name, stack=int(m.group(1)), spill_stores=int(m.group(2)),
+                             spill_loads=int(m.group(3))))
+        m = re.search(r"Used (\d+) registers", line)
+        if m and rows and rows[-1]["kernel"] == name:
+            rows[-1]["registers"] = int(m.group(1))
+    if res.returncode and not rows:
+        rows.append(dict(file=ptx.name, error=res.stderr[-500:]))
+    return rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--size", type=int, default=1_000_000, help="lanes (problems) per kernel")
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--arch", default="sm_90")
+    ap.add_argument("--out", default=None)
+    args = ap.parse_args()
+    dump = tempfile.mkdtemp(prefix="xla_dump_")
+    flags = f" --xla_dump_to={dump} --xla_dump_hlo_module_re=jit_run"
+    os.environ["XLA_FLAGS"] = os.environ.get("XLA_FLAGS", "") + flags
+
+    import jax
+    import jax.numpy as jnp
+
+    jax.config.update("jax_enable_x64", True)
+    sys.path.insert(0, str(Path(__file__).parent))
+    from bench_design import timed
+
+    from uavland_jax.placement.kernel import placement_pallas_many
+
+    dev = jax.devices()[0]
+    print(f"device: {getattr(dev, 'device_kind', dev.platform)}; jax {jax.__version__}; float64", flush=True)
+    rows = []
+    key = jax.random.PRNGKey(0)
+    for n, p, given in SIGNATURES:
+        ka, kb, kp, kk = jax.random.split(jax.random.fold_in(key, 10 * n + p), 4)
+        N = args.size
+        A = jax.random.normal(ka, (N, n, n)) - 2.0 * jnp.eye(n)
+        B = jax.random.normal(kb, (N, n, p))
+        poles = -1.0 - jax.random.uniform(kp, (N, n)) * 5.0
+        K = 0.1 * jax.random.normal(kk, (N, p, n)) if given else None
+        def run(A, B, poles, K):
+            return placement_pallas_many({"x": (A, B, poles, K)})["x"]
+
+        fn = jax.jit(run)
+        t, compile_s, out = timed(fn, A, B, poles, K, repeats=args.repeats)
+        name = f"placement_n{n}_p{p}" + ("_K" if given else "")
+        row = dict(kernel=name, lanes=N, s=t, lanes_per_s=N / t, compile_s=compile_s,
+                   finite_alpha=float(jnp.mean(jnp.isfinite(out.alpha))))
+        print(f"{name:<20} {t * 1e3:9.2f} ms  {N / t:10.3g} lanes/s  compile {compile_s:.1f} s", flush=True)
+        rows.append(row)
+    ptxas = find_ptxas()
+    ptx_files = sorted(Path(dump).glob("*.ptx"))
+    print(f"ptxas: {ptxas}; {len(ptx_files)} PTX files in {dump}", flush=True)
+    static = []
+    if ptxas:
+        for f in ptx_files:
+            for r in ptxas_report(ptxas, f, args.arch):
+                r["file"] = f.name
+                if "placement" in r.get("kernel", "") or "error" in r or "triton" in r.get("kernel", ""):
+                    static.append(r)
+                    print(r, flush=True)
+    if not static:  # show what was dumped, to find the kernels by hand
+        print([f for f in sorted(os.listdir(dump)) if "ptx" in f or "triton" in f][:40], flush=True)
+        for f in ptx_files:
+            entries = re.findall(r"\.entry\s+(\S+)\(", f.read_text())
+            print(f.name, entries[:20], flush=True)
+    if args.out:
+        Path(args.out).write_text(json.dumps(dict(timed=rows, ptxas=static, ptxas_path=ptxas), indent=2))
+
+
+if __name__ == "__main__":
+    main()
