@@ -52,7 +52,7 @@ for stage in "$@"; do
               --c-procs "$(nproc)" --c-ticks 2000 --ticks 1000 ;;
     tune) timeout 190 python3 benchmarks/bench_tune.py --starts 6 --iters 60 --lr 0.3 --patience 30 \
               --out "$OUT/bench_tune_gpu.md" ;;
-    ptx) timeout 240 python3 benchmarks/kernel_ptx.py --size 1000000 --out "$OUT/kernel_ptx.json" ;;
+    ptx) timeout 240 python3 benchmarks/kernel_ptx.py --size 1000000 --variants --out "$OUT/kernel_ptx.json" ;;
     tune-rest) timeout 400 python3 benchmarks/bench_tune.py --starts 6 --iters 60 --lr 0.3 --patience 30 \
               --cases coupled_exact decoupling coupled_paper --out "$OUT/bench_tune_gpu2.md" ;;
     *) echo "unknown stage $stage"; continue ;;

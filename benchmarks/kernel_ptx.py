@@ -6,7 +6,9 @@ median of repeats, block_until_ready). XLA dumps the PTX of every module it comp
 (`--xla_dump_to`); `ptxas -v` (from the CUDA wheels jax installs, or PATH) then reports each
 kernel's registers per thread, spill stores and loads, and stack frame: a thread that needs more
 than 255 registers spills to local memory, and the registers per thread bound how many warps an SM
-keeps in flight (65,536 registers per SM on an H100).
+keeps in flight (65,536 registers per SM on an H100). With `--variants`, the 3-state kernels are
+also timed with two other bisections for `stability.hurwitz_columns` (this session's earlier one,
+and a division-free one), in the same run.
 
     python benchmarks/kernel_ptx.py --size 1000000 --out kernel_ptx.json
 """
@@ -14,6 +16,7 @@ keeps in flight (65,536 registers per SM on an H100).
 from __future__ import annotations
 
 import argparse
+import functools
 import glob
 import json
 import os
@@ -25,6 +28,76 @@ import tempfile
 from pathlib import Path
 
 SIGNATURES = [(6, 2, True), (5, 1, False), (3, 1, False), (3, 1, True)]
+VARIANT_SIGNATURES = [(3, 1, False), (3, 1, True)]  # small kernels: seconds to compile
+
+
+# ---- variants of the bisection (`stability.hurwitz_columns`), timed on the small kernels only
+
+
+def hurwitz_columns_before(c, iterations=60):
+    """The bisection before this session: Routh test normalised, a division per entry, on [-R, R]."""
+    import jax
+    import jax.numpy as jnp
+
+    from uavland_jax.stability import _is_hurwitz_columns, _taylor_shift_columns
+
+    stable = _is_hurwitz_columns(c)
+    R = 1.0 + functools.reduce(jnp.maximum, [jnp.abs(ck / c[0]) for ck in c[1:]])
+    finite = functools.reduce(jnp.logical_and, [jnp.isfinite(ck) for ck in c]) & jnp.isfinite(R)
+    R = jnp.where(finite, R, 1.0)
+    columns = [jnp.where(finite, ck, 1.0) for ck in c]
+
+    def step(_, bounds):
+        lo, hi = bounds
+        mid = 0.5 * (lo + hi)
+        ok = _is_hurwitz_columns(_taylor_shift_columns(columns, mid))
+        return jnp.where(ok, mid, lo), jnp.where(ok, hi, mid)
+
+    lo, hi = jax.lax.fori_loop(0, iterations, step, (-R, R))
+    return stable, jnp.where(finite, 0.5 * (lo + hi), jnp.nan)
+
+
+def hurwitz_columns_fraction_free(c, iterations=60):
+    """Division-free Routh test (each row scaled by the previous pivot, positive while the test
+    holds) on the polynomial in t = s / R, whose coefficients are at most 1, so that the rows'
+    growth stays bounded."""
+    import jax
+    import jax.numpy as jnp
+
+    from uavland_jax.stability import _is_hurwitz_columns, _taylor_shift_columns
+
+    stable = _is_hurwitz_columns(c)
+    n = len(c) - 1
+    R = 1.0 + functools.reduce(jnp.maximum, [jnp.abs(ck / c[0]) for ck in c[1:]])
+    finite = functools.reduce(jnp.logical_and, [jnp.isfinite(ck) for ck in c]) & jnp.isfinite(R)
+    R = jnp.where(finite, R, 1.0)
+    inv = 1.0 / R
+    scale, columns = 1.0 / c[0], []
+    for ck in c:
+        columns.append(jnp.where(finite, ck * scale, 1.0))
+        scale = scale * inv
+    mean = columns[1] / n
+    lo = jnp.where(stable, 0.0, -1.0)
+    hi = jnp.where(stable, mean, jnp.minimum(0.0, mean))
+
+    def test(d):
+        prev, cur = d[0::2], d[1::2]
+        ok = cur[0] > 0
+        for _ in range(len(d) - 2):
+            nxt = [cur[0] * prev[k] - prev[0] * cur[k] if k < len(cur) else cur[0] * prev[k]
+                   for k in range(1, len(prev))]
+            prev, cur = cur, nxt
+            ok = ok & (cur[0] > 0)
+        return ok
+
+    def step(_, bounds):
+        lo, hi = bounds
+        mid = 0.5 * (lo + hi)
+        ok = test(_taylor_shift_columns(columns, mid))
+        return jnp.where(ok, mid, lo), jnp.where(ok, hi, mid)
+
+    lo, hi = jax.lax.fori_loop(0, iterations, step, (lo, hi))
+    return stable, jnp.where(finite, R * 0.5 * (lo + hi), jnp.nan)
 
 
 def find_ptxas() -> str | None:
@@ -63,6 +136,8 @@ def main() -> None:
     ap.add_argument("--size", type=int, default=1_000_000, help="lanes (problems) per kernel")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--arch", default="sm_90")
+    ap.add_argument("--variants", action="store_true",
+                    help="also time the 3-state kernels with the earlier and a division-free bisection")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     dump = tempfile.mkdtemp(prefix="xla_dump_")
@@ -76,29 +151,43 @@ def main() -> None:
     sys.path.insert(0, str(Path(__file__).parent))
     from bench_design import timed
 
+    from uavland_jax.placement import kernel
     from uavland_jax.placement.kernel import placement_pallas_many
 
     dev = jax.devices()[0]
     print(f"device: {getattr(dev, 'device_kind', dev.platform)}; jax {jax.__version__}; float64", flush=True)
-    rows = []
+    rows, ref = [], {}
     key = jax.random.PRNGKey(0)
-    for n, p, given in SIGNATURES:
-        ka, kb, kp, kk = jax.random.split(jax.random.fold_in(key, 10 * n + p), 4)
-        N = args.size
-        A = jax.random.normal(ka, (N, n, n)) - 2.0 * jnp.eye(n)
-        B = jax.random.normal(kb, (N, n, p))
-        poles = -1.0 - jax.random.uniform(kp, (N, n)) * 5.0
-        K = 0.1 * jax.random.normal(kk, (N, p, n)) if given else None
-        def run(A, B, poles, K):
-            return placement_pallas_many({"x": (A, B, poles, K)})["x"]
+    current = kernel.hurwitz_columns
+    variants = [("current", current, SIGNATURES)]
+    if args.variants:
+        variants += [("before", hurwitz_columns_before, VARIANT_SIGNATURES),
+                     ("fraction_free", hurwitz_columns_fraction_free, VARIANT_SIGNATURES)]
+    for variant, hc, signatures in variants:
+        kernel.hurwitz_columns = hc  # read by placement_lanes when the kernel is traced
+        for n, p, given in signatures:
+            ka, kb, kp, kk = jax.random.split(jax.random.fold_in(key, 10 * n + p), 4)
+            N = args.size
+            A = jax.random.normal(ka, (N, n, n)) - 2.0 * jnp.eye(n)
+            B = jax.random.normal(kb, (N, n, p))
+            poles = -1.0 - jax.random.uniform(kp, (N, n)) * 5.0
+            K = 0.1 * jax.random.normal(kk, (N, p, n)) if given else None
 
-        fn = jax.jit(run)
-        t, compile_s, out = timed(fn, A, B, poles, K, repeats=args.repeats)
-        name = f"placement_n{n}_p{p}" + ("_K" if given else "")
-        row = dict(kernel=name, lanes=N, s=t, lanes_per_s=N / t, compile_s=compile_s,
-                   finite_alpha=float(jnp.mean(jnp.isfinite(out.alpha))))
-        print(f"{name:<20} {t * 1e3:9.2f} ms  {N / t:10.3g} lanes/s  compile {compile_s:.1f} s", flush=True)
-        rows.append(row)
+            def run(A, B, poles, K):
+                return placement_pallas_many({"x": (A, B, poles, K)})["x"]
+
+            t, compile_s, out = timed(jax.jit(run), A, B, poles, K, repeats=args.repeats)
+            name = f"placement_n{n}_p{p}" + ("_K" if given else "")
+            row = dict(kernel=name, variant=variant, lanes=N, s=t, lanes_per_s=N / t, compile_s=compile_s)
+            if variant == "current":
+                ref[name] = out
+            else:  # the same placements, alpha to the bisection's resolution
+                row["alpha_max_abs_diff"] = float(jnp.nanmax(jnp.abs(out.alpha - ref[name].alpha)))
+                row["stable_equal"] = bool(jnp.all(out.stable == ref[name].stable))
+            print(f"{name:<20} {variant:<14} {t * 1e3:9.2f} ms  {N / t:10.3g} lanes/s  compile {compile_s:.1f} s"
+                  + (f"  alpha diff {row['alpha_max_abs_diff']:.1e}" if variant != "current" else ""), flush=True)
+            rows.append(row)
+    kernel.hurwitz_columns = current
     ptxas = find_ptxas()
     ptx_files = sorted(Path(dump).glob("*.ptx"))
     print(f"ptxas: {ptxas}; {len(ptx_files)} PTX files in {dump}", flush=True)
