@@ -7,7 +7,9 @@ Prints one JSON line: the device, the plan, and
   eval_designs_per_s   jitted chunk evaluation only (parameters generated on the device, results
                        left there), best of `--repeat` timed chunks after compilation;
   d2h_designs_per_s    evaluation plus the copy of the stored columns to the host, as the runner
-                       makes it;
+                       makes it (one device_get of the column dict);
+  d2h_packed_designs_per_s  the same with the columns stacked on the device into one array per
+                       dtype first (a variant, `packed_to_host`; d2h_packed_equal: same values);
   write_designs_per_s  building the arrow table and writing one chunk file (host side only);
   e2e_designs_per_s    `uavland_jax.sweep.run` into a fresh folder (compilation excluded: the
                        chunk functions compiled above are memoised and reused), evaluation
@@ -18,6 +20,7 @@ Not a test; GPU numbers are produced by running this script on the GPU machine.
 from __future__ import annotations
 
 import argparse
+import fnmatch
 import json
 import shutil
 import tempfile
@@ -26,6 +29,7 @@ from pathlib import Path
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 import uavland_jax  # noqa: F401  (float64 on)
 from uavland_jax.sweep import load_config, parse
@@ -34,6 +38,28 @@ from uavland_jax.sweep.sampling import DesignSpace
 from uavland_jax.sweep.storage import write_table
 
 ROOT = Path(__file__).resolve().parent.parent
+
+
+def stored_outputs(space, out: dict) -> dict:
+    """The outputs of one case that the runner copies (`runner._columns`' selection)."""
+    keep = space.config.run.columns
+    return {k: v for k, v in out.items() if keep is None or k in ("ok", "status") or k in space.columns
+            or any(fnmatch.fnmatchcase(k, p) for p in keep)}
+
+
+@jax.jit
+def _stack(columns: tuple) -> jax.Array:
+    return jnp.stack(columns)
+
+
+def packed_to_host(columns: dict) -> dict:
+    """Device columns to the host as one stacked array per (dtype, shape): few large copies."""
+    groups: dict[tuple, list[str]] = {}
+    for name, value in columns.items():
+        groups.setdefault((str(value.dtype), value.shape), []).append(name)
+    names = list(groups.values())
+    host = jax.device_get([_stack(tuple(columns[k] for k in group)) for group in names])
+    return {name: rows[i] for group, rows in zip(names, host, strict=True) for i, name in enumerate(group)}
 
 
 def main() -> None:
@@ -81,6 +107,12 @@ def main() -> None:
     eval_s = best(lambda: jax.block_until_ready({c: compiled(c, 0) for c in compiled.cases}))
     # as the runner does it (`runner._columns`): one device_get of the stored columns of a case
     d2h_s = best(lambda: {c: runner_mod._columns(space, c, compiled(c, 0), 0, chunk) for c in compiled.cases})
+    # the same copy packed: one stacked (k, B) array per dtype, one device_get (a variant, not the runner's)
+    stored = {c: stored_outputs(space, compiled(c, 0)) for c in compiled.cases}
+    jax.block_until_ready(stored)
+    d2h_packed_s = best(lambda: {c: packed_to_host(stored_outputs(space, compiled(c, 0))) for c in compiled.cases})
+    same = all(np.array_equal(np.asarray(v), packed_to_host(stored[c])[k], equal_nan=True)
+               for c in stored for k, v in jax.device_get(stored[c]).items())
     tmp = Path(tempfile.mkdtemp(prefix="bench_sweep_"))
     try:
         host = {c: runner_mod._columns(space, c, outs[c], 0, chunk) for c in compiled.cases}
@@ -94,6 +126,7 @@ def main() -> None:
             "chunk_size": chunk, "chunks": plan["chunks"], "columns": table.num_columns,
             "compression": config.run.compression, "compile_s": round(compile_s, 2),
             "eval_designs_per_s": chunk / eval_s, "d2h_designs_per_s": chunk / d2h_s,
+            "d2h_packed_designs_per_s": chunk / d2h_packed_s, "d2h_packed_equal": same,
             "write_designs_per_s": chunk / write_s, "chunk_file_MB": round(chunk_bytes / 1e6, 1),
         }
         if not args.no_e2e:

@@ -4,7 +4,7 @@
 #   bash benchmarks/device.sh OUT_DIR STAGE...      STAGE in: design profile hinge peers sweep mjx tune
 #                                                   design-big profile-1e6 mjx-big kernel sweep-pallas
 #                                                   sweep-pallas-coupled sweep-model-free tune-rest ptx
-#                                                   kernel-1e6
+#                                                   kernel-1e6 sweep-mf-pallas
 #
 # Run from the repository root on a machine whose Python lacks mujoco / pydantic / control: the
 # wheels in .whl/ and .whl_extra/ (cp312; how to fetch them: reports/benchmarks.md) are installed
@@ -39,7 +39,7 @@ for stage in "$@"; do
     sweep-pallas) timeout 240 python3 benchmarks/bench_sweep.py --repeat 2 --backend pallas ;;
     sweep-pallas-coupled) timeout 120 python3 benchmarks/bench_sweep.py --repeat 2 --backend pallas \
               --controllers coupled ;;
-    sweep-model-free) timeout 120 python3 benchmarks/bench_sweep.py --repeat 2 --controllers model_free \
+    sweep-model-free) timeout 90 python3 benchmarks/bench_sweep.py --repeat 2 --controllers model_free \
               --designs 4194304 --chunk-size 1048576 ;;
     kernel) timeout 220 python3 benchmarks/bench_kernel.py --sizes 1000000 10000000 --repeats 3 \
               --controllers decoupling model_free coupled --out "$OUT/kernel.json" ;;
@@ -53,6 +53,8 @@ for stage in "$@"; do
               --c-procs "$(nproc)" --c-ticks 2000 --ticks 1000 ;;
     tune) timeout 190 python3 benchmarks/bench_tune.py --starts 6 --iters 60 --lr 0.3 --patience 30 \
               --out "$OUT/bench_tune_gpu.md" ;;
+    sweep-mf-pallas) timeout 90 python3 benchmarks/bench_sweep.py --repeat 2 --controllers model_free \
+              --designs 4194304 --chunk-size 1048576 --backend pallas ;;
     kernel-1e6) timeout 200 python3 benchmarks/bench_kernel.py --sizes 1000000 --repeats 5 \
               --controllers decoupling coupled model_free --out "$OUT/kernel.json" ;;
     ptx) timeout 240 python3 benchmarks/kernel_ptx.py --size 1000000 --variants --out "$OUT/kernel_ptx.json" ;;
