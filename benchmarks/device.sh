@@ -4,7 +4,7 @@
 #   bash benchmarks/device.sh OUT_DIR STAGE...      STAGE in: design profile hinge peers sweep mjx tune
 #                                                   design-big profile-1e6 mjx-big kernel sweep-pallas
 #                                                   sweep-pallas-coupled sweep-model-free tune-rest ptx
-#                                                   kernel-1e6 sweep-mf-pallas
+#                                                   kernel-1e6 sweep-mf-pallas kernel-dec
 #
 # Run from the repository root on a machine whose Python lacks mujoco / pydantic / control: the
 # wheels in .whl/ and .whl_extra/ (cp312; how to fetch them: reports/benchmarks.md) are installed
@@ -55,10 +55,12 @@ for stage in "$@"; do
               --out "$OUT/bench_tune_gpu.md" ;;
     sweep-mf-pallas) timeout 90 python3 benchmarks/bench_sweep.py --repeat 2 --controllers model_free \
               --designs 4194304 --chunk-size 1048576 --backend pallas ;;
+    kernel-dec) timeout 150 python3 benchmarks/bench_kernel.py --sizes 1000000 --repeats 5 \
+              --controllers decoupling --out "$OUT/kernel_dec.json" ;;
     kernel-1e6) timeout 200 python3 benchmarks/bench_kernel.py --sizes 1000000 --repeats 5 \
               --controllers decoupling coupled model_free --out "$OUT/kernel.json" ;;
     ptx) timeout 240 python3 benchmarks/kernel_ptx.py --size 1000000 --variants --out "$OUT/kernel_ptx.json" ;;
-    tune-rest) timeout 400 python3 benchmarks/bench_tune.py --starts 6 --iters 60 --lr 0.3 --patience 30 \
+    tune-rest) timeout 380 python3 benchmarks/bench_tune.py --starts 6 --iters 60 --lr 0.3 --patience 30 \
               --cases coupled_exact decoupling coupled_paper --out "$OUT/bench_tune_gpu2.md" ;;
     *) echo "unknown stage $stage"; continue ;;
   esac > "$OUT/$stage.log" 2>&1

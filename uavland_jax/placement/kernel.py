@@ -66,7 +66,8 @@ def _matmul(A: Mat, B: Mat) -> Mat:
 
 
 def _solve(M: Mat, R: Mat) -> Mat:
-    """Gauss-Jordan with partial pivoting on [M | R], as `linalg.solve` (first maximal pivot)."""
+    """Gauss-Jordan with partial pivoting on [M | R], as `linalg.solve` (first maximal pivot); the
+    pivot row is scaled by the pivot's reciprocal (one division per pivot)."""
     n = len(M)
     W = [list(M[i]) + list(R[i]) for i in range(n)]
     for j in range(n):
@@ -82,9 +83,24 @@ def _solve(M: Mat, R: Mat) -> Mat:
             is_r = p == r
             row_p = [jnp.where(is_r, a, b) for a, b in zip(W[r], row_p, strict=True)]
             W[r] = [jnp.where(is_r, a, b) for a, b in zip(row_j, W[r], strict=True)]
-        pivot = [x / row_p[j] for x in row_p]
+        inv = 1.0 / row_p[j]  # one division per pivot, not per entry
+        pivot = [x * inv for x in row_p]
         W = [pivot if r == j else [a - W[r][j] * b for a, b in zip(W[r], pivot, strict=True)] for r in range(n)]
     return [row[n:] for row in W]
+
+
+def _inv_upper(R: Mat, inv_diag: list[Vec]) -> Mat:
+    """Inverse of an upper-triangular R by back substitution (its upper triangle; n^3 / 6 products),
+    given the reciprocals of its diagonal. R's Gauss-Jordan solve with partial pivoting (`_solve`,
+    as the XLA path) never swaps rows of a triangle with a non-zero diagonal, so this is the same
+    inverse, in another order of rounding."""
+    n = len(R)
+    X: dict[tuple[int, int], Vec] = {}
+    for j in range(n):
+        X[j, j] = inv_diag[j]
+        for i in range(j - 1, -1, -1):
+            X[i, j] = -sum(R[i][k] * X[k, j] for k in range(i + 1, j + 1)) * inv_diag[i]
+    return [[X[i, j] for j in range(i, n)] for i in range(n)]
 
 
 def _poly_from_roots(re: list[Vec], im: list[Vec]) -> tuple[list[Vec], Vec]:
@@ -124,26 +140,28 @@ def _ctrb_measure(A: Mat, B: Mat) -> Vec:
         cols += [_matvec(A, col) for col in cols[-p:]]
     C = [[col[i] for col in cols] for i in range(n)]
     rows = [jnp.sqrt(sum(x * x for x in row)) for row in C]
-    Cn = [[x / jnp.where(r > 0, r, 1.0) for x in row] for row, r in zip(C, rows, strict=True)]
+    inv_rows = [1.0 / jnp.where(r > 0, r, 1.0) for r in rows]  # a reciprocal per row, not per entry
+    Cn = [[x * ir for x in row] for row, ir in zip(C, inv_rows, strict=True)]
     zero = jnp.zeros_like(rows[0])
-    eye = [[zero + 1.0 if i == j else zero for j in range(n)] for i in range(n)]
 
     def frob(X):
         return jnp.sqrt(sum(x * x for row in X for x in row))
 
     if p == 1:
+        eye = [[zero + 1.0 if i == j else zero for j in range(n)] for i in range(n)]
         inv_norm = frob(_solve(Cn, eye))
     else:  # modified Gram-Schmidt on the rows: C^T = Q R, as `diagnostics._gram_schmidt_R`
         R = [[zero] * n for _ in range(n)]
-        q = []
+        q, inv_diag = [], []
         for i in range(n):
             v = Cn[i]
             for j in range(i):
                 R[j][i] = sum(a * b for a, b in zip(q[j], v, strict=True))
                 v = [b - R[j][i] * a for a, b in zip(q[j], v, strict=True)]
             R[i][i] = jnp.sqrt(sum(x * x for x in v))
-            q.append([x / R[i][i] for x in v])
-        inv_norm = frob(_solve(R, eye))
+            inv_diag.append(1.0 / R[i][i])
+            q.append([x * inv_diag[i] for x in v])
+        inv_norm = frob(_inv_upper(R, inv_diag))
     cond = math.sqrt(n) * inv_norm
     measure = 1.0 / cond
     return jnp.where(jnp.isfinite(measure) & _all([r > 0 for r in rows]), measure, 0.0)
