@@ -200,7 +200,8 @@ def main() -> None:
                     static.append(r)
                     print(r, flush=True)
     if not static:  # show what was dumped, to find the kernels by hand
-        print([f for f in sorted(os.listdir(dump)) if "ptx" in f or "triton" in f][:40], flush=True)
+        names = sorted(os.listdir(dump))
+        print(f"{len(names)} files dumped; first: {names[:40]}", flush=True)
         for f in ptx_files:
             entries = re.findall(r"\.entry\s+(\S+)\(", f.read_text())
             print(f.name, entries[:20], flush=True)
