@@ -5,6 +5,7 @@
 #                                                   design-big profile-1e6 mjx-big kernel sweep-pallas
 #                                                   sweep-pallas-coupled sweep-model-free tune-rest ptx
 #                                                   kernel-1e6 sweep-mf-pallas kernel-dec
+#                                                   tune-rest-fast (no equal-wall-time search)
 #
 # Run from the repository root on a machine whose Python lacks mujoco / pydantic / control: the
 # wheels in .whl/ and .whl_extra/ (cp312; how to fetch them: reports/benchmarks.md) are installed
@@ -59,6 +60,8 @@ for stage in "$@"; do
               --controllers decoupling --out "$OUT/kernel_dec.json" ;;
     kernel-1e6) timeout 200 python3 benchmarks/bench_kernel.py --sizes 1000000 --repeats 5 \
               --controllers decoupling coupled model_free --out "$OUT/kernel.json" ;;
+    tune-rest-fast) timeout 290 python3 benchmarks/bench_tune.py --starts 6 --iters 60 --lr 0.3 --patience 30 \
+              --max-random 1 --cases coupled_exact decoupling coupled_paper --out "$OUT/bench_tune_gpu2.md" ;;
     ptx) timeout 240 python3 benchmarks/kernel_ptx.py --size 1000000 --variants --out "$OUT/kernel_ptx.json" ;;
     tune-rest) timeout 380 python3 benchmarks/bench_tune.py --starts 6 --iters 60 --lr 0.3 --patience 30 \
               --cases coupled_exact decoupling coupled_paper --out "$OUT/bench_tune_gpu2.md" ;;
