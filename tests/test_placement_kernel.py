@@ -26,6 +26,22 @@ def _random_systems(n, count, seed):
     return A, B, poles
 
 
+def test_inv_upper_is_the_inverse():
+    from uavland_jax.placement.kernel import _inv_upper
+
+    rng = np.random.default_rng(3)
+    for n in (1, 3, 6):
+        R = np.triu(rng.normal(size=(64, n, n)))
+        R[:, range(n), range(n)] = rng.uniform(0.2, 2.0, size=(64, n))
+        lanes = [[jnp.asarray(R[:, i, j]) for j in range(n)] for i in range(n)]
+        X = _inv_upper(lanes, [1.0 / lanes[i][i] for i in range(n)])  # row i holds columns i..n-1
+        got = np.zeros_like(R)
+        for i in range(n):
+            for j, x in enumerate(X[i]):
+                got[:, i, i + j] = np.asarray(x)
+        np.testing.assert_allclose(got, np.linalg.inv(R), rtol=1e-10, atol=1e-12)
+
+
 @pytest.mark.parametrize("n", [3, 6])
 def test_kernel_acker_against_python_control_and_xla(n):
     A, B, poles = _random_systems(n, 40, seed=n)

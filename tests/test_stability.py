@@ -22,7 +22,7 @@ from uavland_jax.stability import (
 P = ul.Plant.ardrone()
 # Faddeev-LeVerrier on O(1) random 6x6 matrices: rounding grows with n!, still ~1e-12 relative.
 CHARPOLY_TOL = 1e-10
-# Bisection resolution R 2^-60 ~ 1e-16 R; simple roots need only that plus Routh rounding.
+# Bisection resolution W 2^-60, W <= R the bracket; simple roots need only that plus Routh rounding.
 ALPHA_TOL_SIMPLE = 1e-8
 
 
@@ -48,6 +48,43 @@ def test_hurwitz_random_matrices_against_eigenvalues():
     alpha_ref = -np.max(np.linalg.eigvals(M).real, axis=-1)
     np.testing.assert_array_equal(res.stable, alpha_ref > 0)
     np.testing.assert_allclose(res.alpha, alpha_ref, atol=ALPHA_TOL_SIMPLE * 10)
+
+
+@pytest.mark.parametrize("n", [3, 6])
+@pytest.mark.parametrize("scale", [1.0, 30.0])
+def test_hurwitz_stable_systems_relative_accuracy(n, scale):
+    # stable systems with coefficients up to ~1e9 (scale 30, n 6): alpha is resolved relative to
+    # itself (measured max 1.5e-13), not only to the root bound R, and never exceeds the bracket's
+    # upper end c1 / (n c0) = -mean(Re s_i)
+    rng = np.random.default_rng(7)
+    M = rng.normal(size=(500, n, n)) * scale
+    shift = np.linalg.eigvals(M).real.max(-1) + 0.1 * scale * rng.uniform(0.05, 1, size=500)
+    M = M - shift[:, None, None] * np.eye(n)
+    alpha_ref = -np.linalg.eigvals(M).real.max(-1)
+    c = np.stack([np.poly(m) for m in M]).real
+    res = hurwitz(jnp.asarray(c))
+    assert bool(jnp.all(res.stable))
+    np.testing.assert_allclose(res.alpha, alpha_ref, rtol=1e-11)
+    assert np.all(np.asarray(res.alpha) <= c[:, 1] / (n * c[:, 0]))
+
+
+def test_bisection_routh_test_agrees_with_routh_column():
+    # `_is_hurwitz_monic` (the bisection's division-light test) against the normalised first column
+    from uavland_jax.stability import _is_hurwitz_columns, _is_hurwitz_monic
+
+    rng = np.random.default_rng(8)
+    for n in (1, 2, 3, 5, 6):
+        re = rng.uniform(-2.0, 0.3, size=(4000, n))
+        roots = re.astype(complex)
+        pairs = n // 2
+        im = rng.uniform(0, 3, size=(4000, pairs))
+        roots[:, :pairs] += 1j * im  # conjugate pairs share a real part
+        roots[:, pairs:2 * pairs] = np.conj(roots[:, :pairs])
+        c = np.stack([np.poly(r).real for r in roots])
+        cols = list(jnp.asarray(c.T))
+        a, b = _is_hurwitz_columns(cols), _is_hurwitz_monic(cols)
+        assert 0 < int(jnp.sum(a)) < len(c), n  # both verdicts occur
+        np.testing.assert_array_equal(a, b, err_msg=f"n={n}")
 
 
 @pytest.mark.parametrize("k", [2, 3, 5])
