@@ -70,6 +70,8 @@ def main() -> None:
     ap.add_argument("--compression", default=None, choices=["none", "snappy", "zstd", "lz4"])
     ap.add_argument("--controllers", default=None, help="comma-separated override")
     ap.add_argument("--backend", default=None, choices=["xla", "pallas"], help="gain design backend override")
+    ap.add_argument("--store-constants", choices=["true", "false"], default=None,
+                    help="override [run] store_constants")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--no-e2e", action="store_true", help="skip the end-to-end run")
     args = ap.parse_args()
@@ -85,6 +87,8 @@ def main() -> None:
         data["run"]["backend"] = args.backend
     if args.controllers:
         data["controllers"] = args.controllers.split(",")
+    if args.store_constants:
+        data["run"]["store_constants"] = args.store_constants == "true"
     config = parse(data, args.config)
     space = DesignSpace(config)
     plan = runner_mod.plan(config, space)
@@ -124,7 +128,8 @@ def main() -> None:
             "backend": jax.default_backend(),
             "config": Path(args.config).name, "designs": plan["designs"], "cases": plan["cases"],
             "chunk_size": chunk, "chunks": plan["chunks"], "columns": table.num_columns,
-            "compression": config.run.compression, "compile_s": round(compile_s, 2),
+            "compression": config.run.compression, "store_constants": config.run.store_constants,
+            "compile_s": round(compile_s, 2),
             "eval_designs_per_s": chunk / eval_s, "d2h_designs_per_s": chunk / d2h_s,
             "d2h_packed_designs_per_s": chunk / d2h_packed_s, "d2h_packed_equal": same,
             "write_designs_per_s": chunk / write_s, "chunk_file_MB": round(chunk_bytes / 1e6, 1),

@@ -95,6 +95,7 @@ BAD = [
      ["scenario.theta0_deg: expected |values| < 90", "found [0.0, 90.0]"]),
     ("empty column list", cfg(run={"columns": []}), ["run.columns", "at least 1 item", "found []"]),
     ("design backend", cfg(run={"backend": "cuda"}), ["run.backend: expected 'xla' or 'pallas', found 'cuda'"]),
+    ("store constants", cfg(run={"store_constants": 1}), ["run.store_constants: expected: a valid boolean", "found 1"]),
     ("chunk size", cfg(run={"chunk_size": 0}),
      ["run.chunk_size: expected: greater than or equal to 1", "found 0"]),
 ]

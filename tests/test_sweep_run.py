@@ -71,6 +71,26 @@ def test_chunked_equals_unchunked(reference, tmp_path):
     assert_same_results(a, frame(tmp_path / "res").drop(columns=[]))
 
 
+def test_store_constants_false_loads_the_same_frame(reference, tmp_path):
+    # [run] store_constants = false: the constant parameters go to the manifest, not the chunks;
+    # load() (folder or one chunk file) gives the frame of a sweep that stores them
+    import pyarrow.parquet as pq
+
+    config = parse({**SMALL, "run": {"chunk_size": 1000, "store_constants": False}})
+    manifest = run(config, tmp_path / "res", log=quiet, tty=False)
+    constants = manifest["plan"]["constants"]
+    assert {"J_xx", "J_yy", "J_zz", "g", "k_phi", "k_psi"} <= set(constants)
+    # swept and derived ones are stored (an eval-plant field not given is derived: "J_xx_eval = J_xx")
+    assert not {"l", "m", "k_theta", "f", "dm", "m_eval", "J_xx_eval"} & set(constants)
+    assert constants["J_xx"] == Plant.ardrone().J_xx
+    chunk = sorted((tmp_path / "res" / CHUNKS).glob("part-*.parquet"))[0]
+    stored = pq.read_table(chunk).column_names
+    assert not set(constants) & set(stored) and "l" in stored
+    assert_same_results(frame(reference), frame(tmp_path / "res"))
+    one = load(chunk).sort_values(["design", "controller"]).reset_index(drop=True)
+    assert_same_results(frame(reference), one)
+
+
 def test_pallas_backend_equals_xla(reference, tmp_path):
     # [run] backend = "pallas": the gains from the fused kernel (Pallas' interpreter here)
     config = parse({**SMALL, "run": {"chunk_size": 1000, "backend": "pallas"}})

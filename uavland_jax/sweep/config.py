@@ -20,6 +20,7 @@ Layout of a config (every table and key is optional except `name`)::
     [run]
     chunk_size = 65536            # designs per jit call (last chunk padded)
     backend = "xla"               # gain design: "xla" or "pallas" (fused kernel, for the GPU)
+    store_constants = true        # false: parameters fixed over the sweep go to the manifest once
 
     [plant]                       # Plant fields of the design plant (default Plant.ardrone())
     l = { linspace = [0.0, 0.2, 21] }
@@ -363,6 +364,11 @@ class Run(_Model):
     # The design index, the case columns, ok, status and the parameters are always stored. Large
     # sweeps are limited by parquet writing, not by evaluation (benchmarks/bench_sweep.py).
     columns: list[Annotated[str, Field(min_length=1)]] | None = Field(default=None, min_length=1)
+    # False: parameters that take one value over the whole sweep (not swept, not derived) are not
+    # written into every chunk file but once into the manifest's plan ("constants"); `load` puts
+    # them back as columns, so its DataFrame is the same. Chunk files read by other tools then lack
+    # them. Saves copying and writing ~8 of the ~36 columns of `million.toml`.
+    store_constants: Annotated[bool, Strict()] = True
 
 
 class SweepConfig(_Model):

@@ -46,17 +46,23 @@ def writer_count() -> int:
 
 
 def plan(config: SweepConfig, space: DesignSpace | None = None) -> dict[str, Any]:
-    """The chunk plan: designs, cases, rows, chunk size and number of chunks."""
+    """The chunk plan: designs, cases, rows, chunk size and number of chunks; with `[run]
+    store_constants = false` also the constant parameters (`constants`, name -> value) and the
+    order of the parameter columns (`parameters`), which `storage.load` puts back."""
     space = space or DesignSpace(config)
     chunk = min(config.run.chunk_size, max(space.size, 1))
     n_cases = len(cases(config))
-    return {
+    out = {
         "designs": space.size,
         "cases": n_cases,
         "rows": space.size * n_cases,
         "chunk_size": chunk,
         "chunks": math.ceil(space.size / chunk),
     }
+    if not config.run.store_constants:
+        out["constants"] = dict(space.constants)
+        out["parameters"] = list(space.columns)
+    return out
 
 
 _FUNCTIONS: dict[tuple, Callable] = {}
@@ -96,9 +102,10 @@ def _columns(space: DesignSpace, case: Case, out: dict[str, jax.Array], start: i
              n: int) -> dict[str, np.ndarray]:
     """Host columns of one case of one chunk, padding dropped, in output order."""
     keep = space.config.run.columns
-    selected = {k: v for k, v in out.items()
-                if keep is None or k in ("ok", "status") or k in space.columns
-                or any(fnmatch.fnmatchcase(k, p) for p in keep)}
+    skip = set() if space.config.run.store_constants else set(space.constants)
+    selected = {k: v for k, v in out.items() if k not in skip and (
+                keep is None or k in ("ok", "status") or k in space.columns
+                or any(fnmatch.fnmatchcase(k, p) for p in keep))}
     # one device_get: every column's copy to the host starts before the first is waited for
     host = {k: np.asarray(v)[:n] for k, v in jax.device_get(selected).items()}
     cols: dict[str, np.ndarray] = {
@@ -110,7 +117,8 @@ def _columns(space: DesignSpace, case: Case, out: dict[str, jax.Array], start: i
         "status": host.pop("status"),
     }
     for name in space.columns:
-        cols[name] = host.pop(name)
+        if name not in skip:
+            cols[name] = host.pop(name)
     cols.update(host)
     return cols
 

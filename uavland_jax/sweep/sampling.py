@@ -142,6 +142,10 @@ class DesignSpace:
             cols += [f"{f}_eval" for f in field_names()]
         cols += [k for k in config.params] + [k for k in config.scenario]
         self.columns = cols
+        varying = set(self.random) | set(self.derived) | {n for names, _ in self.grid for n in names}
+        # columns with one value for every design (`[run] store_constants = false` stores them once)
+        self.constants: dict[str, float] = {k: float(self.fixed[k]) for k in cols
+                                            if k not in varying and k in self.fixed}
 
     # --- the pure map ------------------------------------------------------------------------
 

@@ -253,7 +253,10 @@ def load(path: str | Path, allow_incomplete: bool = False):
     """
     path = Path(path)
     if path.is_file():
-        return pq.read_table(path).to_pandas()
+        frame = pq.read_table(path).to_pandas()
+        folder = path.parent.parent if path.parent.name == CHUNKS else None
+        manifest = read_manifest(folder) if folder is not None else None
+        return with_constants(frame, manifest["plan"]) if manifest else frame
     manifest = read_manifest(path)
     if manifest is None:
         raise ValueError(f"{path}: expected a sweep results folder with {MANIFEST}, found none")
@@ -273,7 +276,24 @@ def load(path: str | Path, allow_incomplete: bool = False):
     table = pa.concat_tables(tables, promote_options="default")
     # unify the categorical dictionaries of the chunks so pandas sees one category set
     table = table.unify_dictionaries()
-    return table.to_pandas()
+    return with_constants(table.to_pandas(), manifest["plan"])
+
+
+LEADING = ("design", "controller", "model", "level", "ok", "status")  # the first columns of a chunk
+
+
+def with_constants(frame, plan: dict[str, Any]):
+    """`frame` with the constant parameters of a `store_constants = false` sweep put back as
+    columns, in the column order a sweep that stores them writes (unchanged for other sweeps)."""
+    constants = plan.get("constants")
+    if not constants or frame.empty:
+        return frame
+    frame = frame.assign(**{k: np.full(len(frame), v, dtype=np.float64) for k, v in constants.items()
+                            if k not in frame.columns})
+    params = [c for c in plan["parameters"] if c in frame.columns]
+    lead = [c for c in LEADING if c in frame.columns]
+    rest = [c for c in frame.columns if c not in params and c not in lead]
+    return frame[lead + params + rest]
 
 
 __all__ = [
@@ -291,6 +311,7 @@ __all__ = [
     "read_manifest",
     "to_table",
     "versions",
+    "with_constants",
     "write_manifest",
     "write_table",
 ]
