@@ -43,8 +43,10 @@ ROOT = Path(__file__).resolve().parent.parent
 def stored_outputs(space, out: dict) -> dict:
     """The outputs of one case that the runner copies (`runner._columns`' selection)."""
     keep = space.config.run.columns
-    return {k: v for k, v in out.items() if keep is None or k in ("ok", "status") or k in space.columns
-            or any(fnmatch.fnmatchcase(k, p) for p in keep)}
+    skip = set() if space.config.run.store_constants else set(space.constants)
+    return {k: v for k, v in out.items() if k not in skip and (
+            keep is None or k in ("ok", "status") or k in space.columns
+            or any(fnmatch.fnmatchcase(k, p) for p in keep))}
 
 
 @jax.jit
@@ -114,6 +116,7 @@ def main() -> None:
     # the same copy packed: one stacked (k, B) array per dtype, one device_get (a variant, not the runner's)
     stored = {c: stored_outputs(space, compiled(c, 0)) for c in compiled.cases}
     jax.block_until_ready(stored)
+    packed_to_host(stored[compiled.cases[0]])  # compile the stacking before timing
     d2h_packed_s = best(lambda: {c: packed_to_host(stored_outputs(space, compiled(c, 0))) for c in compiled.cases})
     same = all(np.array_equal(np.asarray(v), packed_to_host(stored[c])[k], equal_nan=True)
                for c in stored for k, v in jax.device_get(stored[c]).items())

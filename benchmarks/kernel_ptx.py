@@ -58,8 +58,8 @@ def hurwitz_columns_before(c, iterations=60):
 
 
 def hurwitz_columns_fraction_free(c, iterations=60):
-    """Division-free Routh test (each row scaled by the previous pivot, positive while the test
-    holds) on the polynomial in t = s / R, whose coefficients are at most 1, so that the rows'
+    """Division-free Routh test (each new row scaled by the current pivot cur[0], positive while
+    the test holds) on the polynomial in t = s / R, whose coefficients are at most 1, so that the rows'
     growth stays bounded."""
     import jax
     import jax.numpy as jnp

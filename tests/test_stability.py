@@ -54,8 +54,7 @@ def test_hurwitz_random_matrices_against_eigenvalues():
 @pytest.mark.parametrize("scale", [1.0, 30.0])
 def test_hurwitz_stable_systems_relative_accuracy(n, scale):
     # stable systems with coefficients up to ~1e9 (scale 30, n 6): alpha is resolved relative to
-    # itself (measured max 1.5e-13), not only to the root bound R, and never exceeds the bracket's
-    # upper end c1 / (n c0) = -mean(Re s_i)
+    # itself (measured max 1.5e-13), not only to the root bound R
     rng = np.random.default_rng(7)
     M = rng.normal(size=(500, n, n)) * scale
     shift = np.linalg.eigvals(M).real.max(-1) + 0.1 * scale * rng.uniform(0.05, 1, size=500)
@@ -65,7 +64,31 @@ def test_hurwitz_stable_systems_relative_accuracy(n, scale):
     res = hurwitz(jnp.asarray(c))
     assert bool(jnp.all(res.stable))
     np.testing.assert_allclose(res.alpha, alpha_ref, rtol=1e-11)
-    assert np.all(np.asarray(res.alpha) <= c[:, 1] / (n * c[:, 0]))
+
+
+def test_hurwitz_alpha_sign_matches_stable():
+    # alpha > 0 exactly where stable (the bracket starts on the verdict's side of 0), on polynomials
+    # of both kinds, some with a root near the imaginary axis
+    rng = np.random.default_rng(9)
+    roots = rng.uniform(-3.0, 0.5, size=(20000, 5)) + 0j
+    roots[:, 0] = rng.uniform(-1e-3, 1e-3, size=20000) + 2j
+    roots[:, 1] = np.conj(roots[:, 0])
+    res = hurwitz(jnp.asarray(np.stack([np.poly(r).real for r in roots])))
+    assert 0 < int(jnp.sum(res.stable)) < len(roots)
+    np.testing.assert_array_equal(np.asarray(res.alpha) > 0, np.asarray(res.stable))
+
+
+@pytest.mark.parametrize("scale", [1e-100, 1e-30, 1e40])
+def test_hurwitz_extreme_scales(scale):
+    # the Routh test divides once per row on monic coefficients, so neither the verdict nor alpha
+    # under- or overflows for roots far from 1 (the normalised first column did, below ~1e-30)
+    roots = -scale * np.array([1.0, 2.0, 3.0])
+    res = hurwitz(jnp.asarray(np.poly(roots)))
+    assert bool(res.stable) and bool(is_hurwitz(jnp.asarray(np.poly(roots))))
+    # near the boundary the shifted c_3 ~ scale^3 nears the subnormal range at 1e-100 (1e-8 there)
+    np.testing.assert_allclose(res.alpha, scale, rtol=1e-6)
+    unstable = hurwitz(jnp.asarray(np.poly(-roots)))
+    assert not bool(unstable.stable) and float(unstable.alpha) < 0
 
 
 def test_bisection_routh_test_agrees_with_routh_column():

@@ -168,7 +168,7 @@ def _is_hurwitz_monic(c: list[jax.Array]) -> jax.Array:
 
     The bisection's test (`hurwitz_columns`), with a third of the work of `_routh_columns`: no
     normalisation (the Taylor shift keeps c[0] = 1), one division per row (entry k of the next row
-    is p_k - (prev_0 / cur_0) q_k, the same number as (cur_0 p_k - prev_0 q_k) / cur_0), and only
+    is p_k - (prev_0 / cur_0) q_k, in exact arithmetic (cur_0 p_k - prev_0 q_k) / cur_0), and only
     the structurally non-zero entries of each row. A division costs several FP64 operations on a
     GPU, and the test runs once per bisection step.
     """
@@ -182,9 +182,27 @@ def _is_hurwitz_monic(c: list[jax.Array]) -> jax.Array:
     return ok
 
 
+def _monic_columns(c: list[jax.Array]) -> tuple[jax.Array, jax.Array, list[jax.Array]]:
+    """(finite, R, monic columns): whether every coefficient and the Cauchy root bound R
+    (`root_bound`) are finite, R (1 where not), and c / c[0] (ones where not finite)."""
+    R = 1.0 + functools.reduce(jnp.maximum, [jnp.abs(ck / c[0]) for ck in c[1:]])  # `root_bound`
+    finite = functools.reduce(jnp.logical_and, [jnp.isfinite(ck) for ck in c]) & jnp.isfinite(R)
+    return finite, jnp.where(finite, R, 1.0), [jnp.where(finite, ck / c[0], 1.0) for ck in c]
+
+
+def _stable_columns(c: list[jax.Array]) -> jax.Array:
+    finite, _, columns = _monic_columns(c)
+    return finite & _is_hurwitz_monic(columns)
+
+
 def is_hurwitz(coeffs: jax.Array) -> jax.Array:
-    """Routh-Hurwitz: True where every root has a strictly negative real part."""
-    return _is_hurwitz_columns(list(jnp.moveaxis(jnp.asarray(coeffs), -1, 0)))
+    """Routh-Hurwitz: True where every root has a strictly negative real part.
+
+    The test of `hurwitz` (one division per Routh row on the monic coefficients), so that the two
+    agree; unlike the normalised first column (`routh_column`), whose cross products under- or
+    overflow, it holds for roots from ~1e-50 to ~1e70 (checked for degree 3 and 6).
+    """
+    return _stable_columns(list(jnp.moveaxis(jnp.asarray(coeffs), -1, 0)))
 
 
 class Hurwitz(NamedTuple):
@@ -192,8 +210,9 @@ class Hurwitz(NamedTuple):
 
     Attributes:
       stable: (...,) bool, all roots strictly in the left half-plane (Routh-Hurwitz).
-      alpha: (...,) [1/s] decay rate -max Re(root), positive where stable; found by bisection on
-        the Routh test of the shifted polynomial, to `tol` relative to the root bound.
+      alpha: (...,) [1/s] decay rate -max Re(root), positive exactly where `stable` (the bisection
+        starts from a bracket on the verdict's side of 0); found by bisection on the Routh test of
+        the shifted polynomial, to W 2^-iterations with W the bracket's width (see `hurwitz`).
     """
 
     stable: jax.Array
@@ -235,13 +254,10 @@ def hurwitz_columns(c: list[jax.Array], iterations: int = 60) -> tuple[jax.Array
     Elementwise only, so it serves the batched arrays here and the per-lane vectors of the Pallas
     placement kernel (`placement.kernel`) alike.
     """
-    stable = _is_hurwitz_columns(c)
     n = len(c) - 1
-    R = 1.0 + functools.reduce(jnp.maximum, [jnp.abs(ck / c[0]) for ck in c[1:]])  # `root_bound`
-    finite = functools.reduce(jnp.logical_and, [jnp.isfinite(ck) for ck in c]) & jnp.isfinite(R)
-    R = jnp.where(finite, R, 1.0)
     # monic, per-coefficient arrays: the loop body stays elementwise
-    columns = [jnp.where(finite, ck / c[0], 1.0) for ck in c]
+    finite, R, columns = _monic_columns(c)
+    stable = finite & _is_hurwitz_monic(columns)
     mean = columns[1] / n  # alpha <= -mean(Re s_i) = c_1 / (n c_0)
     lo = jnp.where(stable, 0.0, -R)
     hi = jnp.where(stable, mean, jnp.minimum(0.0, mean))
