@@ -15,6 +15,10 @@ GPU.)
 
     pip download triton --no-deps -d /tmp/w && pip install --no-deps --target /tmp/tritonsite /tmp/w/triton-*.whl
     python benchmarks/kernel_regs.py --triton-site /tmp/tritonsite --out reports/kernel_regs.json
+
+`--split` adds an experiment: the 6-state kernel without its controllability measure, and a
+kernel of the measure alone (the library does not split it; this asks whether a split would get
+under the register limit).
 """
 
 from __future__ import annotations
@@ -32,12 +36,38 @@ from pathlib import Path
 SIGNATURES = [(6, 2, True), (5, 1, False), (3, 1, False), (3, 1, True)]
 
 
-def triton_ir(n: int, p: int, given: bool) -> str:
+def _split(mode: str):
+    """Patches of `placement.kernel` that make the kernel one half of a split (an experiment:
+    `--split`): "no_ctrb" without the controllability measure, "ctrb_only" with only it (the
+    other outputs written as zeros)."""
+    import jax.numpy as jnp
+
+    from uavland_jax.placement import kernel
+
+    if mode == "no_ctrb":
+        return {"_ctrb_measure": lambda A, B: jnp.zeros_like(A[0][0])}
+    original = kernel.lanes_of
+
+    def ctrb_only(n, p, given_K, vals):
+        it = iter(vals)
+        A = [[next(it) for _ in range(n)] for _ in range(n)]
+        B = [[next(it) for _ in range(p)] for _ in range(n)]
+        zero = jnp.zeros_like(A[0][0])
+        res = original(1, 1, False, [zero + 1.0] * kernel.n_inputs(1, 1, False))  # the output layout
+        return dict(K=[[zero] * n for _ in range(p)], coeffs_requested=[zero] * (n + 1),
+                    coeffs_achieved=[zero] * (n + 1), pole_error=zero, ctrb=kernel._ctrb_measure(A, B),
+                    alpha=zero, stable=res["stable"], reason=res["reason"])
+
+    return {"lanes_of": ctrb_only}
+
+
+def triton_ir(n: int, p: int, given: bool, split: str | None = None) -> str:
     """The Triton module (text) of one kernel signature, lowered for CUDA on this machine."""
     import jax
     import jax.numpy as jnp
     from jax._src.pallas.triton import lowering
 
+    from uavland_jax.placement import kernel
     from uavland_jax.placement.kernel import placement_pallas_many
 
     captured: list[str] = []
@@ -48,7 +78,11 @@ def triton_ir(n: int, p: int, given: bool) -> str:
         captured.append(result.module.operation.get_asm(enable_debug_info=False))
         return result
 
+    patches = _split(split) if split else {}
+    saved = {k: getattr(kernel, k) for k in patches}
     lowering.lower_jaxpr_to_triton_module = capture
+    for k, v in patches.items():
+        setattr(kernel, k, v)
     try:
         N = 1024
         A, B = jnp.ones((N, n, n)), jnp.ones((N, n, p))
@@ -60,6 +94,8 @@ def triton_ir(n: int, p: int, given: bool) -> str:
         jax.jit(run).trace(A, B, poles, K).lower(lowering_platforms=("cuda",))
     finally:
         lowering.lower_jaxpr_to_triton_module = original
+        for k, v in saved.items():
+            setattr(kernel, k, v)
     if len(captured) != 1:
         raise RuntimeError(f"expected one Triton module, captured {len(captured)}")
     return captured[0]
@@ -86,6 +122,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--triton-site", default=None, help="folder holding a pip-installed triton (--target)")
     ap.add_argument("--arch", default="sm_90a", help="ptxas target (Triton emits sm_90a PTX for Hopper)")
+    ap.add_argument("--split", action="store_true",
+                    help="also the 6-state kernel split in two: without, and with only, the controllability measure")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     if args.triton_site:
@@ -105,10 +143,13 @@ def main() -> None:
           f"{[os.path.basename(b) for b in bins]}", flush=True)
     tmp = Path(tempfile.mkdtemp(prefix="kernel_regs_"))
     rows = []
-    for n, p, given in SIGNATURES:
-        name = f"placement_n{n}_p{p}" + ("_K" if given else "")
+    jobs = [(n, p, given, None) for n, p, given in SIGNATURES]
+    if args.split:
+        jobs += [(6, 2, True, "no_ctrb"), (6, 2, True, "ctrb_only")]
+    for n, p, given, split in jobs:
+        name = f"placement_n{n}_p{p}" + ("_K" if given else "") + (f"__{split}" if split else "")
         src = tmp / f"{name}.ttir"
-        src.write_text(triton_ir(n, p, given))
+        src.write_text(triton_ir(n, p, given, split))
         compiled = triton.compile(str(src), target=GPUTarget("cuda", 90, 32),
                                   options={"num_warps": BLOCK // 32, "num_stages": 1})
         ptx = tmp / f"{name}.ptx"
