@@ -20,7 +20,6 @@ Not a test; GPU numbers are produced by running this script on the GPU machine.
 from __future__ import annotations
 
 import argparse
-import fnmatch
 import json
 import shutil
 import tempfile
@@ -38,15 +37,6 @@ from uavland_jax.sweep.sampling import DesignSpace
 from uavland_jax.sweep.storage import write_table
 
 ROOT = Path(__file__).resolve().parent.parent
-
-
-def stored_outputs(space, out: dict) -> dict:
-    """The outputs of one case that the runner copies (`runner._columns`' selection)."""
-    keep = space.config.run.columns
-    skip = set() if space.config.run.store_constants else set(space.constants)
-    return {k: v for k, v in out.items() if k not in skip and (
-            keep is None or k in ("ok", "status") or k in space.columns
-            or any(fnmatch.fnmatchcase(k, p) for p in keep))}
 
 
 @jax.jit
@@ -113,11 +103,12 @@ def main() -> None:
     eval_s = best(lambda: jax.block_until_ready({c: compiled(c, 0) for c in compiled.cases}))
     # as the runner does it (`runner._columns`): one device_get of the stored columns of a case
     d2h_s = best(lambda: {c: runner_mod._columns(space, c, compiled(c, 0), 0, chunk) for c in compiled.cases})
-    # the same copy packed: one stacked (k, B) array per dtype, one device_get (a variant, not the runner's)
-    stored = {c: stored_outputs(space, compiled(c, 0)) for c in compiled.cases}
+    # the same columns (`runner._stored`) copied packed: one stacked (k, B) array per dtype, one
+    # device_get (a variant, not the runner's)
+    stored = {c: runner_mod._stored(space, compiled(c, 0)) for c in compiled.cases}
     jax.block_until_ready(stored)
     packed_to_host(stored[compiled.cases[0]])  # compile the stacking before timing
-    d2h_packed_s = best(lambda: {c: packed_to_host(stored_outputs(space, compiled(c, 0))) for c in compiled.cases})
+    d2h_packed_s = best(lambda: {c: packed_to_host(runner_mod._stored(space, compiled(c, 0))) for c in compiled.cases})
     same = all(np.array_equal(np.asarray(v), packed_to_host(stored[c])[k], equal_nan=True)
                for c in stored for k, v in jax.device_get(stored[c]).items())
     tmp = Path(tempfile.mkdtemp(prefix="bench_sweep_"))

@@ -34,14 +34,25 @@ VARIANT_SIGNATURES = [(3, 1, False), (3, 1, True)]  # small kernels: seconds to 
 # ---- variants of the bisection (`stability.hurwitz_columns`), timed on the small kernels only
 
 
+def _routh_ok_before(c):
+    """The Routh test before this session: the normalised first column (`stability._routh_columns`)
+    positive, the coefficients finite."""
+    import jax.numpy as jnp
+
+    from uavland_jax.stability import _routh_columns
+
+    ok = functools.reduce(jnp.logical_and, [x > 0 for x in _routh_columns(c)])
+    return ok & functools.reduce(jnp.logical_and, [jnp.isfinite(x) for x in c])
+
+
 def hurwitz_columns_before(c, iterations=60):
     """The bisection before this session: Routh test normalised, a division per entry, on [-R, R]."""
     import jax
     import jax.numpy as jnp
 
-    from uavland_jax.stability import _is_hurwitz_columns, _taylor_shift_columns
+    from uavland_jax.stability import _taylor_shift_columns
 
-    stable = _is_hurwitz_columns(c)
+    stable = _routh_ok_before(c)
     R = 1.0 + functools.reduce(jnp.maximum, [jnp.abs(ck / c[0]) for ck in c[1:]])
     finite = functools.reduce(jnp.logical_and, [jnp.isfinite(ck) for ck in c]) & jnp.isfinite(R)
     R = jnp.where(finite, R, 1.0)
@@ -50,7 +61,7 @@ def hurwitz_columns_before(c, iterations=60):
     def step(_, bounds):
         lo, hi = bounds
         mid = 0.5 * (lo + hi)
-        ok = _is_hurwitz_columns(_taylor_shift_columns(columns, mid))
+        ok = _routh_ok_before(_taylor_shift_columns(columns, mid))
         return jnp.where(ok, mid, lo), jnp.where(ok, hi, mid)
 
     lo, hi = jax.lax.fori_loop(0, iterations, step, (-R, R))
@@ -64,9 +75,9 @@ def hurwitz_columns_fraction_free(c, iterations=60):
     import jax
     import jax.numpy as jnp
 
-    from uavland_jax.stability import _is_hurwitz_columns, _taylor_shift_columns
+    from uavland_jax.stability import _taylor_shift_columns
 
-    stable = _is_hurwitz_columns(c)
+    stable = _routh_ok_before(c)
     n = len(c) - 1
     R = 1.0 + functools.reduce(jnp.maximum, [jnp.abs(ck / c[0]) for ck in c[1:]])
     finite = functools.reduce(jnp.logical_and, [jnp.isfinite(ck) for ck in c]) & jnp.isfinite(R)

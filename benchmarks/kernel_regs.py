@@ -33,7 +33,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-SIGNATURES = [(6, 2, True), (5, 1, False), (3, 1, False), (3, 1, True)]
+sys.path.insert(0, str(Path(__file__).parent))
+from kernel_ptx import SIGNATURES  # noqa: E402
 
 
 def _split(mode: str):
@@ -46,17 +47,14 @@ def _split(mode: str):
 
     if mode == "no_ctrb":
         return {"_ctrb_measure": lambda A, B: jnp.zeros_like(A[0][0])}
-    original = kernel.lanes_of
-
     def ctrb_only(n, p, given_K, vals):
         it = iter(vals)
         A = [[next(it) for _ in range(n)] for _ in range(n)]
         B = [[next(it) for _ in range(p)] for _ in range(n)]
         zero = jnp.zeros_like(A[0][0])
-        res = original(1, 1, False, [zero + 1.0] * kernel.n_inputs(1, 1, False))  # the output layout
         return dict(K=[[zero] * n for _ in range(p)], coeffs_requested=[zero] * (n + 1),
                     coeffs_achieved=[zero] * (n + 1), pole_error=zero, ctrb=kernel._ctrb_measure(A, B),
-                    alpha=zero, stable=res["stable"], reason=res["reason"])
+                    alpha=zero, stable=zero > 0, reason=jnp.zeros(zero.shape, jnp.int32))
 
     return {"lanes_of": ctrb_only}
 

@@ -93,7 +93,7 @@ def test_hurwitz_extreme_scales(scale):
 
 def test_bisection_routh_test_agrees_with_routh_column():
     # `_is_hurwitz_monic` (the bisection's division-light test) against the normalised first column
-    from uavland_jax.stability import _is_hurwitz_columns, _is_hurwitz_monic
+    from uavland_jax.stability import _is_hurwitz_monic, routh_column
 
     rng = np.random.default_rng(8)
     for n in (1, 2, 3, 5, 6):
@@ -105,7 +105,7 @@ def test_bisection_routh_test_agrees_with_routh_column():
         roots[:, pairs:2 * pairs] = np.conj(roots[:, :pairs])
         c = np.stack([np.poly(r).real for r in roots])
         cols = list(jnp.asarray(c.T))
-        a, b = _is_hurwitz_columns(cols), _is_hurwitz_monic(cols)
+        a, b = jnp.all(routh_column(jnp.asarray(c)) > 0, axis=-1), _is_hurwitz_monic(cols)
         assert 0 < int(jnp.sum(a)) < len(c), n  # both verdicts occur
         np.testing.assert_array_equal(a, b, err_msg=f"n={n}")
 

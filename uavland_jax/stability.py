@@ -157,12 +157,6 @@ def _routh_columns(c: list[jax.Array]) -> list[jax.Array]:
     return column[: n + 1]
 
 
-def _is_hurwitz_columns(c: list[jax.Array]) -> jax.Array:
-    col = _routh_columns(c)
-    ok = functools.reduce(jnp.logical_and, [x > 0 for x in col])
-    return ok & functools.reduce(jnp.logical_and, [jnp.isfinite(x) for x in c])
-
-
 def _is_hurwitz_monic(c: list[jax.Array]) -> jax.Array:
     """Routh-Hurwitz on finite coefficients with c[0] = 1: True where the first column is positive.
 

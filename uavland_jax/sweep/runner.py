@@ -98,14 +98,20 @@ class _Compiled:
         return self.fns[case](jnp.int64(start), self.table)
 
 
+def _stored(space: DesignSpace, out: dict[str, jax.Array]) -> dict[str, jax.Array]:
+    """The outputs of one case that its chunk file stores: `[run] columns` (ok, status and the
+    parameters always), less the constant parameters where `store_constants` is false."""
+    keep = space.config.run.columns
+    skip = set() if space.config.run.store_constants else set(space.constants)
+    return {k: v for k, v in out.items() if k not in skip and (
+            keep is None or k in ("ok", "status") or k in space.columns
+            or any(fnmatch.fnmatchcase(k, p) for p in keep))}
+
+
 def _columns(space: DesignSpace, case: Case, out: dict[str, jax.Array], start: int,
              n: int) -> dict[str, np.ndarray]:
     """Host columns of one case of one chunk, padding dropped, in output order."""
-    keep = space.config.run.columns
-    skip = set() if space.config.run.store_constants else set(space.constants)
-    selected = {k: v for k, v in out.items() if k not in skip and (
-                keep is None or k in ("ok", "status") or k in space.columns
-                or any(fnmatch.fnmatchcase(k, p) for p in keep))}
+    selected = _stored(space, out)
     # one device_get: every column's copy to the host starts before the first is waited for
     host = {k: np.asarray(v)[:n] for k, v in jax.device_get(selected).items()}
     cols: dict[str, np.ndarray] = {
@@ -117,7 +123,7 @@ def _columns(space: DesignSpace, case: Case, out: dict[str, jax.Array], start: i
         "status": host.pop("status"),
     }
     for name in space.columns:
-        if name not in skip:
+        if name in selected:
             cols[name] = host.pop(name)
     cols.update(host)
     return cols
