@@ -5,7 +5,7 @@
 #                                                   design-big profile-1e6 mjx-big kernel sweep-pallas
 #                                                   sweep-pallas-coupled sweep-model-free tune-rest ptx
 #                                                   kernel-1e6 sweep-mf-pallas kernel-dec
-#                                                   tune-rest-fast (no equal-wall-time search)
+#                                                   tune-rest-fast (no equal-wall-time search) io
 #
 # Run from the repository root on a machine whose Python lacks mujoco / pydantic / control: the
 # wheels in .whl/ and .whl_extra/ (cp312; how to fetch them: reports/benchmarks.md) are installed
@@ -65,6 +65,8 @@ for stage in "$@"; do
     ptx) timeout 240 python3 benchmarks/kernel_ptx.py --size 1000000 --variants --out "$OUT/kernel_ptx.json" ;;
     tune-rest) timeout 380 python3 benchmarks/bench_tune.py --starts 6 --iters 60 --lr 0.3 --patience 30 \
               --cases coupled_exact decoupling coupled_paper --out "$OUT/bench_tune_gpu2.md" ;;
+    io) timeout 150 python3 benchmarks/bench_io.py --rows 1048576 --columns 28 --threads 1 4 8 16 \
+              --compressions none snappy --disk-MB 4096 --repeat 2 --out "$OUT/io.json" ;;
     *) echo "unknown stage $stage"; continue ;;
   esac > "$OUT/$stage.log" 2>&1
   echo "== $stage: exit $? in $(( $(date +%s) - t0 )) s"
