@@ -7,8 +7,10 @@ median of repeats, block_until_ready). XLA dumps the PTX of every module it comp
 kernel's registers per thread, spill stores and loads, and stack frame: a thread that needs more
 than 255 registers spills to local memory, and the registers per thread bound how many warps an SM
 keeps in flight (65,536 registers per SM on an H100). With `--variants`, the 3-state kernels are
-also timed with two other bisections for `stability.hurwitz_columns` (this session's earlier one,
-and a division-free one), in the same run.
+also timed with two other bisections for `stability.hurwitz_columns` (the sixth session's earlier
+one, and a division-free one), in the same run; with `--split`, the 6-state kernel also as
+`placement_pallas_many(split=True)` runs it (the controllability measure in a kernel of its own),
+checked equal bit for bit. `--only` restricts the signatures.
 
     python benchmarks/kernel_ptx.py --size 1000000 --out kernel_ptx.json
 """
@@ -149,6 +151,10 @@ def main() -> None:
     ap.add_argument("--arch", default="sm_90")
     ap.add_argument("--variants", action="store_true",
                     help="also time the 3-state kernels with the earlier and a division-free bisection")
+    ap.add_argument("--split", action="store_true",
+                    help="also time the 6-state kernel split in two (placement_pallas_many(split=True))")
+    ap.add_argument("--only", nargs="+", default=None, metavar="KERNEL",
+                    help="time only these signatures, e.g. placement_n6_p2_K")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     dump = tempfile.mkdtemp(prefix="xla_dump_")
@@ -170,13 +176,19 @@ def main() -> None:
     rows, ref = [], {}
     key = jax.random.PRNGKey(0)
     current = kernel.hurwitz_columns
-    variants = [("current", current, SIGNATURES)]
+    variants = [("current", current, SIGNATURES, False)]
     if args.variants:
-        variants += [("before", hurwitz_columns_before, VARIANT_SIGNATURES),
-                     ("fraction_free", hurwitz_columns_fraction_free, VARIANT_SIGNATURES)]
-    for variant, hc, signatures in variants:
+        variants += [("before", hurwitz_columns_before, VARIANT_SIGNATURES, False),
+                     ("fraction_free", hurwitz_columns_fraction_free, VARIANT_SIGNATURES, False)]
+    if args.split:
+        variants += [("split", current, [(6, 2, True)], True)]
+
+    def wanted(n, p, given):
+        return args.only is None or f"placement_n{n}_p{p}" + ("_K" if given else "") in args.only
+
+    for variant, hc, signatures, split in variants:
         kernel.hurwitz_columns = hc  # read by placement_lanes when the kernel is traced
-        for n, p, given in signatures:
+        for n, p, given in filter(lambda s: wanted(*s), signatures):
             ka, kb, kp, kk = jax.random.split(jax.random.fold_in(key, 10 * n + p), 4)
             N = args.size
             A = jax.random.normal(ka, (N, n, n)) - 2.0 * jnp.eye(n)
@@ -184,19 +196,23 @@ def main() -> None:
             poles = -1.0 - jax.random.uniform(kp, (N, n)) * 5.0
             K = 0.1 * jax.random.normal(kk, (N, p, n)) if given else None
 
-            def run(A, B, poles, K):
-                return placement_pallas_many({"x": (A, B, poles, K)})["x"]
+            def run(A, B, poles, K, split=split):
+                return placement_pallas_many({"x": (A, B, poles, K)}, split=split)["x"]
 
             t, compile_s, out = timed(jax.jit(run), A, B, poles, K, repeats=args.repeats)
             name = f"placement_n{n}_p{p}" + ("_K" if given else "")
             row = dict(kernel=name, variant=variant, lanes=N, s=t, lanes_per_s=N / t, compile_s=compile_s)
             if variant == "current":
                 ref[name] = out
+            elif split:  # the same operations in two kernels: the same results, bit for bit
+                row["equal"] = all(bool(jnp.array_equal(a, b, equal_nan=True))
+                                   for a, b in zip(out, ref[name], strict=True))
             else:  # the same placements, alpha to the bisection's resolution
                 row["alpha_max_abs_diff"] = float(jnp.nanmax(jnp.abs(out.alpha - ref[name].alpha)))
                 row["stable_equal"] = bool(jnp.all(out.stable == ref[name].stable))
             print(f"{name:<20} {variant:<14} {t * 1e3:9.2f} ms  {N / t:10.3g} lanes/s  compile {compile_s:.1f} s"
-                  + (f"  alpha diff {row['alpha_max_abs_diff']:.1e}" if variant != "current" else ""), flush=True)
+                  + (f"  alpha diff {row['alpha_max_abs_diff']:.1e}" if "alpha_max_abs_diff" in row else "")
+                  + (f"  equal {row['equal']}" if "equal" in row else ""), flush=True)
             rows.append(row)
     kernel.hurwitz_columns = current
     ptxas = find_ptxas()

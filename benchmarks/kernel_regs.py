@@ -16,9 +16,9 @@ GPU.)
     pip download triton --no-deps -d /tmp/w && pip install --no-deps --target /tmp/tritonsite /tmp/w/triton-*.whl
     python benchmarks/kernel_regs.py --triton-site /tmp/tritonsite --out reports/kernel_regs.json
 
-`--split` adds an experiment: the 6-state kernel without its controllability measure, and a
-kernel of the measure alone (the library does not split it; this asks whether a split would get
-under the register limit).
+`--split` adds the 6-state signature as `placement_pallas_many(split=True)` compiles it: a kernel
+of the controllability measure alone (`..._ctrb__split`) and the placement kernel that reads it
+(`...__split`).
 """
 
 from __future__ import annotations
@@ -37,35 +37,13 @@ sys.path.insert(0, str(Path(__file__).parent))
 from kernel_ptx import SIGNATURES  # noqa: E402
 
 
-def _split(mode: str):
-    """Patches of `placement.kernel` that make the kernel one half of a split (an experiment:
-    `--split`): "no_ctrb" without the controllability measure, "ctrb_only" with only it (the
-    other outputs written as zeros)."""
-    import jax.numpy as jnp
-
-    from uavland_jax.placement import kernel
-
-    if mode == "no_ctrb":
-        return {"_ctrb_measure": lambda A, B: jnp.zeros_like(A[0][0])}
-    def ctrb_only(n, p, given_K, vals):
-        it = iter(vals)
-        A = [[next(it) for _ in range(n)] for _ in range(n)]
-        B = [[next(it) for _ in range(p)] for _ in range(n)]
-        zero = jnp.zeros_like(A[0][0])
-        return dict(K=[[zero] * n for _ in range(p)], coeffs_requested=[zero] * (n + 1),
-                    coeffs_achieved=[zero] * (n + 1), pole_error=zero, ctrb=kernel._ctrb_measure(A, B),
-                    alpha=zero, stable=zero > 0, reason=jnp.zeros(zero.shape, jnp.int32))
-
-    return {"lanes_of": ctrb_only}
-
-
-def triton_ir(n: int, p: int, given: bool, split: str | None = None) -> str:
-    """The Triton module (text) of one kernel signature, lowered for CUDA on this machine."""
+def triton_ir(n: int, p: int, given: bool, split: bool = False) -> list[str]:
+    """The Triton modules (text) of one kernel signature, lowered for CUDA on this machine: one,
+    or with `split` two (the controllability measure's kernel first)."""
     import jax
     import jax.numpy as jnp
     from jax._src.pallas.triton import lowering
 
-    from uavland_jax.placement import kernel
     from uavland_jax.placement.kernel import placement_pallas_many
 
     captured: list[str] = []
@@ -76,27 +54,21 @@ def triton_ir(n: int, p: int, given: bool, split: str | None = None) -> str:
         captured.append(result.module.operation.get_asm(enable_debug_info=False))
         return result
 
-    patches = _split(split) if split else {}
-    saved = {k: getattr(kernel, k) for k in patches}
     lowering.lower_jaxpr_to_triton_module = capture
-    for k, v in patches.items():
-        setattr(kernel, k, v)
     try:
         N = 1024
         A, B = jnp.ones((N, n, n)), jnp.ones((N, n, p))
         poles, K = -jnp.ones((N, n)), (jnp.ones((N, p, n)) if given else None)
 
         def run(A, B, poles, K):
-            return placement_pallas_many({"x": (A, B, poles, K)}, interpret=False)["x"]
+            return placement_pallas_many({"x": (A, B, poles, K)}, interpret=False, split=split)["x"]
 
         jax.jit(run).trace(A, B, poles, K).lower(lowering_platforms=("cuda",))
     finally:
         lowering.lower_jaxpr_to_triton_module = original
-        for k, v in saved.items():
-            setattr(kernel, k, v)
-    if len(captured) != 1:
-        raise RuntimeError(f"expected one Triton module, captured {len(captured)}")
-    return captured[0]
+    if len(captured) != 1 + split:
+        raise RuntimeError(f"expected {1 + split} Triton module(s), captured {len(captured)}")
+    return captured
 
 
 def ptxas_usage(ptxas: str, ptx: Path, arch: str) -> dict:
@@ -121,7 +93,7 @@ def main() -> None:
     ap.add_argument("--triton-site", default=None, help="folder holding a pip-installed triton (--target)")
     ap.add_argument("--arch", default="sm_90a", help="ptxas target (Triton emits sm_90a PTX for Hopper)")
     ap.add_argument("--split", action="store_true",
-                    help="also the 6-state kernel split in two: without, and with only, the controllability measure")
+                    help="also the 6-state signature split in two kernels (placement_pallas_many(split=True))")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     if args.triton_site:
@@ -141,13 +113,17 @@ def main() -> None:
           f"{[os.path.basename(b) for b in bins]}", flush=True)
     tmp = Path(tempfile.mkdtemp(prefix="kernel_regs_"))
     rows = []
-    jobs = [(n, p, given, None) for n, p, given in SIGNATURES]
+    jobs = [(n, p, given, False) for n, p, given in SIGNATURES]
     if args.split:
-        jobs += [(6, 2, True, "no_ctrb"), (6, 2, True, "ctrb_only")]
+        jobs += [(6, 2, True, True)]
+    units = []
     for n, p, given, split in jobs:
-        name = f"placement_n{n}_p{p}" + ("_K" if given else "") + (f"__{split}" if split else "")
+        base = f"placement_n{n}_p{p}" + ("_K" if given else "")
+        names = [base + "_ctrb__split", base + "__split"] if split else [base]
+        units += list(zip(names, triton_ir(n, p, given, split), strict=True))
+    for name, ir in units:
         src = tmp / f"{name}.ttir"
-        src.write_text(triton_ir(n, p, given, split))
+        src.write_text(ir)
         compiled = triton.compile(str(src), target=GPUTarget("cuda", 90, 32),
                                   options={"num_warps": BLOCK // 32, "num_stages": 1})
         ptx = tmp / f"{name}.ptx"

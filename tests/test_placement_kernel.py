@@ -189,3 +189,21 @@ def test_design_kernel_lowers_for_cuda_through_triton(controller, model, monkeyp
     traced = jax.jit(lambda p: design(p, controller, model=model, backend="pallas")).trace(plant)
     text = traced.lower(lowering_platforms=("cuda",)).as_text()
     assert text.count("__gpu$xla.gpu.triton") == KERNELS[controller, model]
+
+
+def test_split_kernels_equal_the_fused_kernel():
+    # split=True runs the controllability measure as a kernel of its own and feeds it to the
+    # placement kernel: the same operations on the same lanes, so the same bits, on a 6-state
+    # signature with K given (as decoupling x, y) and a 5-state Ackermann one
+    rng = np.random.default_rng(5)
+    problems = {
+        "dec": (rng.normal(size=(2, 3, 6, 6)), rng.normal(size=(2, 3, 6, 2)),
+                jnp.array([-3.5 + 9j, -3.5 - 9j, -3, -4, -5, -5]), rng.normal(size=(2, 3, 2, 6))),
+        "ack": (rng.normal(size=(7, 5, 5)), rng.normal(size=(7, 5, 1)), -rng.uniform(0.5, 5, (7, 5)), None),
+    }
+    fused = placement_pallas_many(problems, split=False)
+    split = placement_pallas_many(problems, split=True)
+    for name in problems:
+        for f in fused[name]._fields:
+            np.testing.assert_array_equal(getattr(split[name], f), getattr(fused[name], f), err_msg=f"{name} {f}")
+        assert np.all(np.asarray(fused[name].ctrb) > 0), name  # the measure is computed, not left at 0

@@ -40,6 +40,9 @@ from uavland_jax.stability import hurwitz_columns
 
 BLOCK = 128  # designs per kernel instance (one per GPU thread with 4 warps)
 BISECTION = 60  # as `stability.hurwitz`'s default
+# Signatures (n, p, K given) whose controllability measure runs as a kernel of its own
+# (`placement_pallas_many`'s `split`); empty until a GPU timing says a split pays (issue 8).
+SPLIT: frozenset[tuple[int, int, bool]] = frozenset()
 
 Vec = jax.Array  # (BLOCK,) one scalar per design
 Mat = list[list[Vec]]
@@ -167,8 +170,12 @@ def _ctrb_measure(A: Mat, B: Mat) -> Vec:
     return jnp.where(jnp.isfinite(measure) & _all([r > 0 for r in rows]), measure, 0.0)
 
 
-def placement_lanes(A: Mat, B: Mat, re: list[Vec], im: list[Vec], K: Mat | None = None) -> dict[str, object]:
+def placement_lanes(A: Mat, B: Mat, re: list[Vec], im: list[Vec], K: Mat | None = None,
+                    ctrb: Vec | None = None) -> dict[str, object]:
     """Ackermann (if K is None, single input) and the diagnostics, on per-entry lane vectors.
+
+    `ctrb`, if given, is the controllability measure already computed (by a kernel of its own,
+    see `placement_pallas_many`'s `split`); otherwise it is computed here.
 
     Returns a dict of the `Placement` fields: K as a p x n nested list, coefficient lists, and
     (BLOCK,) vectors for the scalars (`ok`, `stable` as bool, `reason` int32).
@@ -198,7 +205,8 @@ def placement_lanes(A: Mat, B: Mat, re: list[Vec], im: list[Vec], K: Mat | None 
         scale = scale / rho
     err = _max([jnp.abs(a - b) * s for a, b, s in zip(achieved, requested, scales, strict=True)]) / _max(
         [jnp.abs(b) * s for b, s in zip(requested, scales, strict=True)])
-    ctrb = _ctrb_measure(A, B)
+    if ctrb is None:
+        ctrb = _ctrb_measure(A, B)
     stable, alpha = hurwitz_columns(achieved, BISECTION)
     finite = _all([jnp.isfinite(x) for row in K for x in row] + [jnp.isfinite(x) for x in achieved])
     reason = classify(finite, asym, ctrb, err, stable)
@@ -220,7 +228,7 @@ def n_outputs(n: int, given_K: bool) -> tuple[int, int]:
     return (0 if given_K else n) + 2 * (n + 1) + 3, 2
 
 
-def lanes_of(n: int, p: int, given_K: bool, vals: list[Vec]) -> dict[str, object]:
+def lanes_of(n: int, p: int, given_K: bool, vals: list[Vec], ctrb: Vec | None = None) -> dict[str, object]:
     """`placement_lanes` on the flat list of `n_inputs` lane vectors, in `placement_pallas`'s order."""
     it = iter(vals)
     A = [[next(it) for _ in range(n)] for _ in range(n)]
@@ -228,13 +236,23 @@ def lanes_of(n: int, p: int, given_K: bool, vals: list[Vec]) -> dict[str, object
     re = [next(it) for _ in range(n)]
     im = [next(it) for _ in range(n)]
     K = [[next(it) for _ in range(n)] for _ in range(p)] if given_K else None
-    return placement_lanes(A, B, re, im, K)
+    return placement_lanes(A, B, re, im, K, ctrb)
 
 
-def _kernel(n: int, p: int, given_K: bool, *refs):
-    n_in = n_inputs(n, p, given_K)
+def _ctrb_kernel(n: int, p: int, *refs):
+    """The controllability measure alone (the first kernel of a split signature): reads A and B."""
+    ins, (out,) = refs[:-1], refs[-1:]
+    it = iter([r[...] for r in ins])
+    A = [[next(it) for _ in range(n)] for _ in range(n)]
+    B = [[next(it) for _ in range(p)] for _ in range(n)]
+    out[...] = _ctrb_measure(A, B)
+
+
+def _kernel(n: int, p: int, given_K: bool, split: bool, *refs):
+    n_in = n_inputs(n, p, given_K) + split  # a split kernel also reads the measure
     ins, outs = refs[:n_in], refs[n_in:]
-    res = lanes_of(n, p, given_K, [r[...] for r in ins])
+    vals = [r[...] for r in ins]
+    res = lanes_of(n, p, given_K, vals[:n_in - split], vals[-1] if split else None)
     flat = [x for row in res["K"] for x in row] if not given_K else []
     flat += res["coeffs_requested"] + res["coeffs_achieved"]
     flat += [res["pole_error"], res["ctrb"], res["alpha"]]
@@ -253,7 +271,13 @@ def _lanes(x: jax.Array, batch: tuple[int, ...], trailing: int) -> list[jax.Arra
 Problem = tuple[jax.Array, jax.Array, jax.Array, jax.Array | None]  # A, B, poles, K or None
 
 
-def placement_pallas_many(problems: dict[str, Problem], interpret: bool | None = None) -> dict[str, Placement]:
+def split_default(n: int, p: int, given_K: bool) -> bool:
+    """Whether a signature's controllability measure runs as a kernel of its own (`SPLIT`)."""
+    return (n, p, given_K) in SPLIT
+
+
+def placement_pallas_many(problems: dict[str, Problem], interpret: bool | None = None,
+                          split: bool | None = None) -> dict[str, Placement]:
     """`placement_pallas` on several problems, one Pallas kernel per signature (n, p, K given).
 
     The problems of one signature share a kernel: their designs are concatenated along the lane
@@ -265,6 +289,10 @@ def placement_pallas_many(problems: dict[str, Problem], interpret: bool | None =
       problems: name -> (A, B, poles, K or None), each as `placement_pallas`'s arguments; batch
         shapes may differ between problems.
       interpret: run Pallas' interpreter (default: on any backend but the GPU).
+      split: compute the controllability measure in a kernel of its own, which the placement
+        kernel then reads (two kernels, `placement_n{n}_p{p}[_K]_ctrb` first), for every
+        signature (True), none (False), or those in `SPLIT` (None). Same results: the same
+        operations on the same lanes; fewer live values per kernel (`benchmarks/kernel_regs.py`).
 
     Returns:
       name -> Placement, in the order of `problems`.
@@ -301,12 +329,21 @@ def placement_pallas_many(problems: dict[str, Problem], interpret: bool | None =
         n_f64, n_i32 = n_outputs(n, given_K)
         out_shape = [f64] * n_f64 + [i32] * n_i32
         spec = pl.BlockSpec((BLOCK,), lambda i: (i,))
+        # Triton, not Mosaic GPU (jax's default for pallas_call on CUDA): Mosaic's copies have no float64
+        params = pltriton.CompilerParams(num_warps=BLOCK // 32, num_stages=1)
+        name = f"placement_n{n}_p{p}" + ("_K" if given_K else "")
+        sig_split = split_default(n, p, given_K) if split is None else split
+        if sig_split:
+            n_ab = n * n + n * p  # A and B come first among the inputs
+            ctrb = pl.pallas_call(
+                functools.partial(_ctrb_kernel, n, p), out_shape=f64, grid=(size // BLOCK,),
+                in_specs=[spec] * n_ab, out_specs=spec, interpret=interpret, compiler_params=params,
+                name=name + "_ctrb")(*ins[:n_ab])
+            ins = [*ins, ctrb]
         outs = pl.pallas_call(
-            functools.partial(_kernel, n, p, given_K), out_shape=out_shape, grid=(size // BLOCK,),
+            functools.partial(_kernel, n, p, given_K, sig_split), out_shape=out_shape, grid=(size // BLOCK,),
             in_specs=[spec] * len(ins), out_specs=[spec] * len(out_shape), interpret=interpret,
-            # Triton, not Mosaic GPU (jax's default for pallas_call on CUDA): Mosaic's copies have no float64
-            compiler_params=pltriton.CompilerParams(num_warps=BLOCK // 32, num_stages=1),
-            name=f"placement_n{n}_p{p}" + ("_K" if given_K else ""),
+            compiler_params=params, name=name,
         )(*ins)
         start = 0
         for m, count in zip(names, sizes, strict=True):
@@ -345,5 +382,5 @@ def placement_pallas(A: jax.Array, B: jax.Array, poles: jax.Array, K: jax.Array 
     return placement_pallas_many({"": (A, B, poles, K)}, interpret=interpret)[""]
 
 
-__all__ = ["BLOCK", "lanes_of", "n_inputs", "n_outputs", "placement_lanes", "placement_pallas",
+__all__ = ["BLOCK", "SPLIT", "lanes_of", "n_inputs", "n_outputs", "placement_lanes", "placement_pallas",
            "placement_pallas_many"]
