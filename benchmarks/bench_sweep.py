@@ -6,10 +6,11 @@
 Prints one JSON line: the device, the plan, and
   eval_designs_per_s   jitted chunk evaluation only (parameters generated on the device, results
                        left there), best of `--repeat` timed chunks after compilation;
-  d2h_designs_per_s    evaluation plus the copy of the stored columns to the host, as the runner
-                       makes it (one device_get of the column dict);
+  d2h_designs_per_s    evaluation plus the copy of the stored columns to the host, column by
+                       column in one device_get (`runner.to_host(pack=False)`, the CPU's way);
   d2h_packed_designs_per_s  the same with the columns stacked on the device into one array per
-                       dtype first (a variant, `packed_to_host`; d2h_packed_equal: same values);
+                       dtype first (`pack=True`, the runner's way on a GPU; d2h_packed_equal:
+                       same values);
   write_designs_per_s  building the arrow table and writing one chunk file (host side only);
   e2e_designs_per_s    `uavland_jax.sweep.run` into a fresh folder (compilation excluded: the
                        chunk functions compiled above are memoised and reused), evaluation
@@ -37,21 +38,6 @@ from uavland_jax.sweep.sampling import DesignSpace
 from uavland_jax.sweep.storage import write_table
 
 ROOT = Path(__file__).resolve().parent.parent
-
-
-@jax.jit
-def _stack(columns: tuple) -> jax.Array:
-    return jnp.stack(columns)
-
-
-def packed_to_host(columns: dict) -> dict:
-    """Device columns to the host as one stacked array per (dtype, shape): few large copies."""
-    groups: dict[tuple, list[str]] = {}
-    for name, value in columns.items():
-        groups.setdefault((str(value.dtype), value.shape), []).append(name)
-    names = list(groups.values())
-    host = jax.device_get([_stack(tuple(columns[k] for k in group)) for group in names])
-    return {name: rows[i] for group, rows in zip(names, host, strict=True) for i, name in enumerate(group)}
 
 
 def main() -> None:
@@ -101,16 +87,17 @@ def main() -> None:
         return min(times)
 
     eval_s = best(lambda: jax.block_until_ready({c: compiled(c, 0) for c in compiled.cases}))
-    # as the runner does it (`runner._columns`): one device_get of the stored columns of a case
-    d2h_s = best(lambda: {c: runner_mod._columns(space, c, compiled(c, 0), 0, chunk) for c in compiled.cases})
-    # the same columns (`runner._stored`) copied packed: one stacked (k, B) array per dtype, one
-    # device_get (a variant, not the runner's)
+    # the stored columns (`runner._stored`) of each case in one device_get (`runner.to_host`),
+    # column by column and packed (one stacked (k, B) array per dtype); the runner packs on a GPU
     stored = {c: runner_mod._stored(space, compiled(c, 0)) for c in compiled.cases}
     jax.block_until_ready(stored)
-    packed_to_host(stored[compiled.cases[0]])  # compile the stacking before timing
-    d2h_packed_s = best(lambda: {c: packed_to_host(runner_mod._stored(space, compiled(c, 0))) for c in compiled.cases})
-    same = all(np.array_equal(np.asarray(v), packed_to_host(stored[c])[k], equal_nan=True)
-               for c in stored for k, v in jax.device_get(stored[c]).items())
+    runner_mod.to_host(stored[compiled.cases[0]], pack=True)  # compile the stacking before timing
+    d2h_s = best(lambda: {c: runner_mod.to_host(runner_mod._stored(space, compiled(c, 0)), pack=False)
+                          for c in compiled.cases})
+    d2h_packed_s = best(lambda: {c: runner_mod.to_host(runner_mod._stored(space, compiled(c, 0)), pack=True)
+                                 for c in compiled.cases})
+    same = all(np.array_equal(v, runner_mod.to_host(stored[c], pack=True)[k], equal_nan=True)
+               for c in stored for k, v in runner_mod.to_host(stored[c], pack=False).items())
     tmp = Path(tempfile.mkdtemp(prefix="bench_sweep_"))
     try:
         host = {c: runner_mod._columns(space, c, outs[c], 0, chunk) for c in compiled.cases}
@@ -123,6 +110,7 @@ def main() -> None:
             "config": Path(args.config).name, "designs": plan["designs"], "cases": plan["cases"],
             "chunk_size": chunk, "chunks": plan["chunks"], "columns": table.num_columns,
             "compression": config.run.compression, "store_constants": config.run.store_constants,
+            "packed": runner_mod.packed(), "writers": runner_mod.writer_count(),
             "compile_s": round(compile_s, 2),
             "eval_designs_per_s": chunk / eval_s, "d2h_designs_per_s": chunk / d2h_s,
             "d2h_packed_designs_per_s": chunk / d2h_packed_s, "d2h_packed_equal": same,

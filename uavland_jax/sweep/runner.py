@@ -31,6 +31,7 @@ from uavland_jax.sweep.sampling import DesignSpace
 _THROTTLE_ENV = "UAVLAND_SWEEP_THROTTLE_S"
 _IN_FLIGHT = 2  # chunks computed ahead of the writers, per writer (bounds host memory)
 _WRITERS_ENV = "UAVLAND_SWEEP_WRITERS"
+_PACKED_ENV = "UAVLAND_SWEEP_PACKED"
 
 
 def writer_count() -> int:
@@ -108,12 +109,48 @@ def _stored(space: DesignSpace, out: dict[str, jax.Array]) -> dict[str, jax.Arra
             or any(fnmatch.fnmatchcase(k, p) for p in keep))}
 
 
+@jax.jit
+def _stack(columns: tuple) -> jax.Array:
+    return jnp.stack(columns)
+
+
+def packed() -> bool:
+    """Whether chunks go to the host packed (`to_host`): $UAVLAND_SWEEP_PACKED (0/1), else on
+    a GPU backend only (on the CPU the columns are already in host memory, and packing would be
+    one more copy)."""
+    env = os.environ.get(_PACKED_ENV, "").strip()
+    if env:
+        if env not in ("0", "1"):
+            raise ConfigError(f"{_PACKED_ENV}: expected 0 or 1, found {env!r}")
+        return env == "1"
+    return jax.default_backend() == "gpu"
+
+
+def to_host(columns: dict[str, jax.Array], pack: bool | None = None) -> dict[str, np.ndarray]:
+    """Device columns to host arrays, in one `device_get`.
+
+    Packed (`pack`, default `packed()`): the columns of each (dtype, shape) are first stacked on
+    the device into one array, so a chunk crosses to the host as a few large copies rather than
+    one per column; the host columns are rows of those arrays (views, no further copy). Either
+    way the keys come sorted, as `jax.device_get` returns a dict (the chunk files' column order).
+    """
+    if not (packed() if pack is None else pack):
+        return {k: np.asarray(v) for k, v in jax.device_get(columns).items()}
+    groups: dict[tuple, list[str]] = {}
+    for name, value in columns.items():
+        groups.setdefault((str(value.dtype), value.shape), []).append(name)
+    names = list(groups.values())
+    host = jax.device_get([_stack(tuple(columns[k] for k in group)) for group in names])
+    got = {name: rows[i] for group, rows in zip(names, host, strict=True) for i, name in enumerate(group)}
+    return {k: got[k] for k in sorted(columns)}  # the key order of device_get's dict (pytree order)
+
+
 def _columns(space: DesignSpace, case: Case, out: dict[str, jax.Array], start: int,
              n: int) -> dict[str, np.ndarray]:
     """Host columns of one case of one chunk, padding dropped, in output order."""
     selected = _stored(space, out)
     # one device_get: every column's copy to the host starts before the first is waited for
-    host = {k: np.asarray(v)[:n] for k, v in jax.device_get(selected).items()}
+    host = {k: v[:n] for k, v in to_host(selected).items()}
     cols: dict[str, np.ndarray] = {
         "design": np.arange(start, start + n, dtype=np.int64),
         "controller": np.zeros(n, np.int8),
@@ -349,4 +386,4 @@ def dry_run(config: SweepConfig, devices: list[Any] | None = None, time_it: bool
     return "\n".join(lines)
 
 
-__all__ = ["Progress", "chunk_table", "dry_run", "host_table", "plan", "run"]
+__all__ = ["Progress", "chunk_table", "dry_run", "host_table", "packed", "plan", "run", "to_host"]
