@@ -25,6 +25,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from bench_design import coupled_models_numpy, peer_python_control, random_plants, timed  # noqa: E402
 
 import uavland_jax as ul  # noqa: E402
+from uavland_jax.placement import kernel  # noqa: E402
 
 # (n states, p inputs, K given) of each axis a design places with the kernel, per controller
 # (controllers.design, paper model); the axes of one signature share one kernel
@@ -56,7 +57,6 @@ def kernel_cost(controller: str) -> tuple[int, int, int]:
     design in the kernels of a design, summed over its axes (each axis is a lane of its
     signature's kernel): every jaxpr equation of the lane code once per lane (loops times their
     trip count), a lower bound on instructions (a division or square root is several)."""
-    from uavland_jax.placement import kernel
 
     ops = slow = nbytes = 0
     for n, p, given in AXES[controller]:
@@ -93,9 +93,14 @@ def main() -> None:
     ap.add_argument("--controllers", nargs="+", default=list(ul.CONTROLLERS))
     ap.add_argument("--cap-python-control", type=int, default=300,
                     help="coupled designs done by python-control's acker in a loop (the peer), 0: none")
+    ap.add_argument("--split", action="store_true",
+                    help="run the 6-state signature's controllability measure as a kernel of its own "
+                         "(kernel.SPLIT), as placement_pallas_many(split=True)")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     jax.config.update("jax_enable_x64", True)
+    if args.split:
+        kernel.SPLIT = frozenset({(6, 2, True)})
     dev = jax.devices()[0]
     print(f"device: {getattr(dev, 'device_kind', dev.platform)}; jax {jax.__version__}; float64", flush=True)
     rows = []
@@ -145,7 +150,8 @@ def main() -> None:
                       f"K2 vs python-control max rel {row['K2_vs_python_control']:.1e}", flush=True)
             rows.append(row)
             if args.out:  # after every case, so a run cut off keeps what it finished
-                Path(args.out).write_text(json.dumps(dict(device=str(dev), jax=jax.__version__, rows=rows), indent=1))
+                Path(args.out).write_text(json.dumps(dict(device=str(dev), jax=jax.__version__,
+                                                          split=sorted(kernel.SPLIT), rows=rows), indent=1))
 
 
 if __name__ == "__main__":

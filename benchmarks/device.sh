@@ -6,7 +6,7 @@
 #                                                   sweep-pallas-coupled sweep-model-free tune-rest ptx
 #                                                   kernel-1e6 sweep-mf-pallas kernel-dec
 #                                                   tune-rest-fast (no equal-wall-time search) io
-#                                                   ptx-split
+#                                                   ptx-split kernel-dec-split
 #
 # Run from the repository root on a machine whose Python lacks mujoco / pydantic / control: the
 # wheels in .whl/ and .whl_extra/ (cp312; how to fetch them: reports/benchmarks.md) are installed
@@ -66,6 +66,8 @@ for stage in "$@"; do
     ptx) timeout 240 python3 benchmarks/kernel_ptx.py --size 1000000 --variants --out "$OUT/kernel_ptx.json" ;;
     tune-rest) timeout 380 python3 benchmarks/bench_tune.py --starts 6 --iters 60 --lr 0.3 --patience 30 \
               --cases coupled_exact decoupling coupled_paper --out "$OUT/bench_tune_gpu2.md" ;;
+    kernel-dec-split) timeout 170 python3 benchmarks/bench_kernel.py --sizes 1000000 --repeats 5 \
+              --controllers decoupling --split --out "$OUT/kernel_dec_split.json" ;;
     ptx-split) timeout 330 python3 benchmarks/kernel_ptx.py --size 1000000 --split --only placement_n6_p2_K \
               --out "$OUT/kernel_ptx_split.json" ;;
     io) timeout 150 python3 benchmarks/bench_io.py --rows 1048576 --columns 28 --threads 1 4 8 16 \
