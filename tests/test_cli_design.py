@@ -40,3 +40,27 @@ def test_design_flags_uncontrollable_plant():
     # k_theta = 2 m g l: coupled x loses controllability (PAPER_NOTES.md finding 1)
     res = runner.invoke(app, ["design", "-c", "coupled", "--set", "k_theta=0.565056"])
     assert res.exit_code == 0 and "NOT ok" in res.output
+
+
+def test_compile_cache_is_written_and_reused(tmp_path):
+    # a fresh process: the persistent compilation cache is process-wide JAX config
+    import os
+    import subprocess
+    import sys
+
+    cache = tmp_path / "cache"
+    env = {**os.environ, "UAVLAND_COMPILE_CACHE": str(cache)}
+    cmd = [sys.executable, "-m", "uavland_jax.cli", "design", "-c", "decoupling"]
+    first = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert first.returncode == 0, first.stderr
+    entries = sorted(p.name for p in cache.iterdir())
+    assert entries, "no compiled program was cached"
+    second = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
+    assert second.returncode == 0, second.stderr
+    assert second.stdout == first.stdout
+    assert sorted(p.name for p in cache.iterdir()) == entries  # reused, not compiled again
+    off = subprocess.run([*cmd[:3], "--no-compile-cache", *cmd[3:]],
+                         env={**env, "UAVLAND_COMPILE_CACHE": str(tmp_path / "c2")},
+                         capture_output=True, text=True, timeout=300)
+    assert off.returncode == 0, off.stderr
+    assert not (tmp_path / "c2").exists()

@@ -9,6 +9,37 @@ import typer
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help=__doc__)
 
+CACHE_ENV = "UAVLAND_COMPILE_CACHE"
+
+
+def default_cache_dir() -> str:
+    """$UAVLAND_COMPILE_CACHE, else $XDG_CACHE_HOME/uavland_jax/xla (~/.cache/...)."""
+    import os
+
+    env = os.environ.get(CACHE_ENV, "").strip()
+    if env:
+        return env
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "uavland_jax", "xla")
+
+
+@app.callback()
+def _setup(
+    compile_cache: str = typer.Option(None, "--compile-cache", metavar="DIR",
+                                      help="JAX's persistent compilation cache folder (default: "
+                                           "$UAVLAND_COMPILE_CACHE or ~/.cache/uavland_jax/xla)"),
+    no_compile_cache: bool = typer.Option(False, "--no-compile-cache", help="compile everything afresh"),
+) -> None:
+    """Every command: turn on JAX's persistent compilation cache (programs that took over a
+    second to compile are stored on disk and reused by later runs: the fused Pallas design
+    kernels compile for minutes on a GPU, the MJX programs for tens of seconds)."""
+    if no_compile_cache or (compile_cache is None and default_cache_dir() in ("0", "off", "none")):
+        return
+    import jax
+
+    jax.config.update("jax_compilation_cache_dir", compile_cache or default_cache_dir())
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+
 
 def _plant_from_options(plant_file: str | None, settings: list[str]):
     """Plant.ardrone() updated by a TOML file ([plant] table or top-level keys) and FIELD=VALUE."""
