@@ -3,8 +3,9 @@
     python benchmarks/bench_io.py --rows 1048576 --columns 28 --threads 1 4 8 --out io.json
 
 Measures, in one run, what bounds "writing keeps up" for a sweep that stores one row per design:
-  d2h_GB_per_s       device-to-host copy of one large float64 array (jax.device_get), and of
-                     `--columns` arrays of `--rows` each in one device_get (the runner's copy);
+  d2h_*_GB_per_s     device-to-host copy of one large float64 array (jax.device_get), and of
+                     `--columns` arrays of `--rows` each in one device_get (the runner's copy),
+                     each time of a freshly computed array (jax caches an array's host copy);
   disk_GB_per_s      writing `--disk-MB` of bytes to a file in `--dir` with fsync (the chunk
                      files' filesystem), one stream;
   parquet_rows_per_s arrow table of `--columns` float64 columns written to parquet per
@@ -34,6 +35,10 @@ import pyarrow.parquet as pq
 jax.config.update("jax_enable_x64", True)
 
 
+class _Done(Exception):
+    """`--no-disk`: skip the disk and parquet part."""
+
+
 def best(fn, repeat: int) -> float:
     times = []
     for _ in range(repeat):
@@ -52,24 +57,37 @@ def main() -> None:
     ap.add_argument("--disk-MB", type=int, default=2048)
     ap.add_argument("--dir", default=None, help="folder on the filesystem to test (default: a temp dir)")
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--no-disk", action="store_true", help="the copies only (no disk, no parquet)")
     ap.add_argument("--out", default=None)
     args = ap.parse_args()
     n, k = args.rows, args.columns
     res: dict = {"device": f"{jax.local_devices()[0].device_kind} x{len(jax.local_devices())}",
                  "backend": jax.default_backend(), "cpus": os.cpu_count(), "rows": n, "columns": k}
 
-    big = jax.block_until_ready(jnp.arange(n * k, dtype=jnp.float64) * 1.5)
-    cols = jax.block_until_ready([big[i * n:(i + 1) * n] + 0.0 for i in range(k)])
     nbytes = n * k * 8
-    jax.device_get(big)
-    res["d2h_one_array_GB_per_s"] = nbytes / best(lambda: jax.device_get(big), args.repeat) / 1e9
-    res["d2h_columns_GB_per_s"] = nbytes / best(lambda: jax.device_get(cols), args.repeat) / 1e9
-    host = np.asarray(jax.device_get(big))
+    base = jax.block_until_ready(jnp.arange(n * k, dtype=jnp.float64) * 1.5)
+    fresh = jax.jit(lambda x, t: x + t)  # a new device array per copy: jax caches an array's host value
+
+    def d2h(split: bool) -> float:
+        times = []
+        for r in range(args.repeat + 1):  # the first one warms up
+            big = jax.block_until_ready(fresh(base, float(r)))
+            src = jax.block_until_ready([big[i * n:(i + 1) * n] for i in range(k)]) if split else big
+            t = time.perf_counter()
+            jax.device_get(src)
+            times.append(time.perf_counter() - t)
+        return min(times[1:])
+
+    res["d2h_one_array_GB_per_s"] = nbytes / d2h(False) / 1e9
+    res["d2h_columns_GB_per_s"] = nbytes / d2h(True) / 1e9
+    host = np.asarray(jax.device_get(base))
     dst = np.empty_like(host)
     res["host_copy_GB_per_s"] = nbytes / best(lambda: np.copyto(dst, host), args.repeat) / 1e9
 
     tmp = Path(tempfile.mkdtemp(prefix="bench_io_", dir=args.dir))
     try:
+        if args.no_disk:
+            raise _Done
         block = np.random.default_rng(0).bytes(64 << 20)
 
         def disk() -> None:
@@ -101,6 +119,8 @@ def main() -> None:
 
                 s = best(many, args.repeat)
                 res["parquet"][f"{comp}_x{t}"] = {"rows_per_s": t * n / s, "GB_per_s": t * nbytes / s / 1e9}
+    except _Done:
+        pass
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     res = json.loads(json.dumps(res), parse_float=lambda s: float(f"{float(s):.4g}"))

@@ -7,9 +7,9 @@ Prints one JSON line: the device, the plan, and
   eval_designs_per_s   jitted chunk evaluation only (parameters generated on the device, results
                        left there), best of `--repeat` timed chunks after compilation;
   d2h_designs_per_s    evaluation plus the copy of the stored columns to the host, column by
-                       column in one device_get (`runner.to_host(pack=False)`, the CPU's way);
+                       column in one device_get (`runner.to_host(pack=False)`, the runner's way);
   d2h_packed_designs_per_s  the same with the columns stacked on the device into one array per
-                       dtype first (`pack=True`, the runner's way on a GPU; d2h_packed_equal:
+                       dtype first (`pack=True`, UAVLAND_SWEEP_PACKED=1; d2h_packed_equal:
                        same values);
   write_designs_per_s  building the arrow table and writing one chunk file (host side only);
   e2e_designs_per_s    `uavland_jax.sweep.run` into a fresh folder (compilation excluded: the
@@ -88,7 +88,7 @@ def main() -> None:
 
     eval_s = best(lambda: jax.block_until_ready({c: compiled(c, 0) for c in compiled.cases}))
     # the stored columns (`runner._stored`) of each case in one device_get (`runner.to_host`),
-    # column by column and packed (one stacked (k, B) array per dtype); the runner packs on a GPU
+    # column by column (the runner's default) and packed (one stacked (k, B) array per dtype)
     stored = {c: runner_mod._stored(space, compiled(c, 0)) for c in compiled.cases}
     jax.block_until_ready(stored)
     runner_mod.to_host(stored[compiled.cases[0]], pack=True)  # compile the stacking before timing

@@ -6,7 +6,7 @@
 #                                                   sweep-pallas-coupled sweep-model-free tune-rest ptx
 #                                                   kernel-1e6 sweep-mf-pallas kernel-dec
 #                                                   tune-rest-fast (no equal-wall-time search) io
-#                                                   ptx-split kernel-dec-split
+#                                                   ptx-split kernel-dec-split io-d2h
 #
 # Run from the repository root on a machine whose Python lacks mujoco / pydantic / control: the
 # wheels in .whl/ and .whl_extra/ (cp312; how to fetch them: reports/benchmarks.md) are installed
@@ -70,6 +70,8 @@ for stage in "$@"; do
               --controllers decoupling --split --out "$OUT/kernel_dec_split.json" ;;
     ptx-split) timeout 330 python3 benchmarks/kernel_ptx.py --size 1000000 --split --only placement_n6_p2_K \
               --out "$OUT/kernel_ptx_split.json" ;;
+    io-d2h) timeout 60 python3 benchmarks/bench_io.py --rows 1048576 --columns 28 --no-disk --repeat 3 \
+              --out "$OUT/io_d2h.json" ;;
     io) timeout 150 python3 benchmarks/bench_io.py --rows 1048576 --columns 28 --threads 1 4 8 16 \
               --compressions none snappy --disk-MB 4096 --repeat 2 --out "$OUT/io.json" ;;
     *) echo "unknown stage $stage"; continue ;;

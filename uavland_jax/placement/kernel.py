@@ -41,8 +41,10 @@ from uavland_jax.stability import hurwitz_columns
 BLOCK = 128  # designs per kernel instance (one per GPU thread with 4 warps)
 BISECTION = 60  # as `stability.hurwitz`'s default
 # Signatures (n, p, K given) whose controllability measure runs as a kernel of its own
-# (`placement_pallas_many`'s `split`); empty until a GPU timing says a split pays (issue 8).
-SPLIT: frozenset[tuple[int, int, bool]] = frozenset()
+# (`placement_pallas_many`'s `split`): the 6-state one of decoupling x, y. On an H100 (seventh
+# session, `kernel_ptx.py --split`) the split ran 3.06e8 lanes/s against 3.28e8 fused, and
+# compiled in 49 s against 85 s; the decoupling design with it: 1.49e8 designs/s, 51 s compile.
+SPLIT: frozenset[tuple[int, int, bool]] = frozenset({(6, 2, True)})
 
 Vec = jax.Array  # (BLOCK,) one scalar per design
 Mat = list[list[Vec]]

@@ -36,14 +36,16 @@ _PACKED_ENV = "UAVLAND_SWEEP_PACKED"
 
 def writer_count() -> int:
     """Threads that build and write chunk files: $UAVLAND_SWEEP_WRITERS, else half the host's
-    cores, 1 to 4 (parquet encoding and the arrow conversion release the GIL; on a GPU host the
-    writing, not the evaluation, bounds a linear sweep: reports/benchmarks.md)."""
+    cores, 1 to 8 (parquet encoding and the arrow conversion release the GIL; on a GPU host the
+    writing, not the evaluation, bounds a linear sweep: on the H100 host's 16 cores, parquet
+    with fsync went from 0.9e6 rows/s on one thread to 3.1e6 on 8, `benchmarks/bench_io.py`,
+    reports/benchmarks.md)."""
     env = os.environ.get(_WRITERS_ENV, "").strip()
     if env:
         if not env.isdigit() or int(env) < 1:
             raise ConfigError(f"{_WRITERS_ENV}: expected a positive integer, found {env!r}")
         return int(env)
-    return max(1, min(4, (os.cpu_count() or 2) // 2))
+    return max(1, min(8, (os.cpu_count() or 2) // 2))
 
 
 def plan(config: SweepConfig, space: DesignSpace | None = None) -> dict[str, Any]:
@@ -115,15 +117,16 @@ def _stack(columns: tuple) -> jax.Array:
 
 
 def packed() -> bool:
-    """Whether chunks go to the host packed (`to_host`): $UAVLAND_SWEEP_PACKED (0/1), else on
-    a GPU backend only (on the CPU the columns are already in host memory, and packing would be
-    one more copy)."""
+    """Whether chunks go to the host packed (`to_host`): $UAVLAND_SWEEP_PACKED (0/1), else no.
+    On an H100 (seventh session, `bench_sweep.py`, 28 stored columns of 2^20 designs) the packed
+    copy was not faster: 8.2e6 designs/s against 8.8e6 column by column; on the CPU the columns
+    are in host memory already, and packing is one more copy."""
     env = os.environ.get(_PACKED_ENV, "").strip()
     if env:
         if env not in ("0", "1"):
             raise ConfigError(f"{_PACKED_ENV}: expected 0 or 1, found {env!r}")
         return env == "1"
-    return jax.default_backend() == "gpu"
+    return False
 
 
 def to_host(columns: dict[str, jax.Array], pack: bool | None = None) -> dict[str, np.ndarray]:
