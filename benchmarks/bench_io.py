@@ -6,6 +6,7 @@ Measures, in one run, what bounds "writing keeps up" for a sweep that stores one
   d2h_*_GB_per_s     device-to-host copy of one large float64 array (jax.device_get), and of
                      `--columns` arrays of `--rows` each in one device_get (the runner's copy),
                      each time of a freshly computed array (jax caches an array's host copy);
+                     `d2h_pinned_columns` the columns through pinned host memory;
   disk_GB_per_s      writing `--disk-MB` of bytes to a file in `--dir` with fsync (the chunk
                      files' filesystem), one stream;
   parquet_rows_per_s arrow table of `--columns` float64 columns written to parquet per
@@ -68,18 +69,23 @@ def main() -> None:
     base = jax.block_until_ready(jnp.arange(n * k, dtype=jnp.float64) * 1.5)
     fresh = jax.jit(lambda x, t: x + t)  # a new device array per copy: jax caches an array's host value
 
-    def d2h(split: bool) -> float:
+    def d2h(split: bool, pinned: bool = False) -> float:
         times = []
         for r in range(args.repeat + 1):  # the first one warms up
             big = jax.block_until_ready(fresh(base, float(r)))
-            src = jax.block_until_ready([big[i * n:(i + 1) * n] for i in range(k)]) if split else big
+            src = jax.block_until_ready([big[i * n:(i + 1) * n] for i in range(k)]) if split else [big]
             t = time.perf_counter()
-            jax.device_get(src)
+            if pinned:  # DMA into page-locked host memory, then numpy views (runner.to_host "pinned")
+                moved = [jax.device_put(x, x.sharding.with_memory_kind("pinned_host")) for x in src]
+                [np.asarray(x) for x in moved]
+            else:
+                jax.device_get(src)
             times.append(time.perf_counter() - t)
         return min(times[1:])
 
     res["d2h_one_array_GB_per_s"] = nbytes / d2h(False) / 1e9
     res["d2h_columns_GB_per_s"] = nbytes / d2h(True) / 1e9
+    res["d2h_pinned_columns_GB_per_s"] = nbytes / d2h(True, pinned=True) / 1e9
     host = np.asarray(jax.device_get(base))
     dst = np.empty_like(host)
     res["host_copy_GB_per_s"] = nbytes / best(lambda: np.copyto(dst, host), args.repeat) / 1e9

@@ -7,10 +7,11 @@ Prints one JSON line: the device, the plan, and
   eval_designs_per_s   jitted chunk evaluation only (parameters generated on the device, results
                        left there), best of `--repeat` timed chunks after compilation;
   d2h_designs_per_s    evaluation plus the copy of the stored columns to the host, column by
-                       column in one device_get (`runner.to_host(pack=False)`, the runner's way);
+                       column in one device_get (`runner.to_host(mode="columns")`, the default);
   d2h_packed_designs_per_s  the same with the columns stacked on the device into one array per
-                       dtype first (`pack=True`, UAVLAND_SWEEP_PACKED=1; d2h_packed_equal:
-                       same values);
+                       dtype first (`mode="packed"`);
+  d2h_pinned_designs_per_s  the same through pinned host memory (`mode="pinned"`); d2h_equal:
+                       every mode gave the same values;
   write_designs_per_s  building the arrow table and writing one chunk file (host side only);
   e2e_designs_per_s    `uavland_jax.sweep.run` into a fresh folder (compilation excluded: the
                        chunk functions compiled above are memoised and reused), evaluation
@@ -91,13 +92,16 @@ def main() -> None:
     # column by column (the runner's default) and packed (one stacked (k, B) array per dtype)
     stored = {c: runner_mod._stored(space, compiled(c, 0)) for c in compiled.cases}
     jax.block_until_ready(stored)
-    runner_mod.to_host(stored[compiled.cases[0]], pack=True)  # compile the stacking before timing
-    d2h_s = best(lambda: {c: runner_mod.to_host(runner_mod._stored(space, compiled(c, 0)), pack=False)
-                          for c in compiled.cases})
-    d2h_packed_s = best(lambda: {c: runner_mod.to_host(runner_mod._stored(space, compiled(c, 0)), pack=True)
-                                 for c in compiled.cases})
-    same = all(np.array_equal(v, runner_mod.to_host(stored[c], pack=True)[k], equal_nan=True)
-               for c in stored for k, v in runner_mod.to_host(stored[c], pack=False).items())
+    runner_mod.to_host(stored[compiled.cases[0]], "packed")  # compile the stacking before timing
+
+    def d2h(mode):
+        return best(lambda: {c: runner_mod.to_host(runner_mod._stored(space, compiled(c, 0)), mode)
+                             for c in compiled.cases})
+
+    d2h_s, d2h_packed_s, d2h_pinned_s = d2h("columns"), d2h("packed"), d2h("pinned")
+    same = all(np.array_equal(v, runner_mod.to_host(stored[c], m)[k], equal_nan=True)
+               for m in ("packed", "pinned")
+               for c in stored for k, v in runner_mod.to_host(stored[c], "columns").items())
     tmp = Path(tempfile.mkdtemp(prefix="bench_sweep_"))
     try:
         host = {c: runner_mod._columns(space, c, outs[c], 0, chunk) for c in compiled.cases}
@@ -110,10 +114,11 @@ def main() -> None:
             "config": Path(args.config).name, "designs": plan["designs"], "cases": plan["cases"],
             "chunk_size": chunk, "chunks": plan["chunks"], "columns": table.num_columns,
             "compression": config.run.compression, "store_constants": config.run.store_constants,
-            "packed": runner_mod.packed(), "writers": runner_mod.writer_count(),
+            "copy": runner_mod.copy_mode(), "writers": runner_mod.writer_count(),
             "compile_s": round(compile_s, 2),
             "eval_designs_per_s": chunk / eval_s, "d2h_designs_per_s": chunk / d2h_s,
-            "d2h_packed_designs_per_s": chunk / d2h_packed_s, "d2h_packed_equal": same,
+            "d2h_packed_designs_per_s": chunk / d2h_packed_s,
+            "d2h_pinned_designs_per_s": chunk / d2h_pinned_s, "d2h_equal": same,
             "write_designs_per_s": chunk / write_s, "chunk_file_MB": round(chunk_bytes / 1e6, 1),
         }
         if not args.no_e2e:

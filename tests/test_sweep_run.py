@@ -118,26 +118,27 @@ def test_several_writers_equal_one(reference, tmp_path, monkeypatch):
         writer_count()
 
 
-def test_packed_copy_equals_column_copy(reference, tmp_path, monkeypatch):
+@pytest.mark.parametrize("mode", ["packed", "pinned"])
+def test_host_copies_equal_the_column_copy(reference, tmp_path, monkeypatch, mode):
     import jax.numpy as jnp
 
-    from uavland_jax.sweep.runner import packed, to_host
+    from uavland_jax.sweep.runner import copy_mode, to_host
 
     cols = {"a": jnp.arange(5.0), "ok": jnp.array([True, False, True, True, False]),
             "b": jnp.full(5, jnp.nan), "reason": jnp.arange(5, dtype=jnp.int32), "c": -jnp.arange(5.0)}
-    plain, pack = to_host(cols, pack=False), to_host(cols, pack=True)
-    assert list(pack) == list(plain) == sorted(cols)  # one order (device_get's), not the groups'
+    plain, other = to_host(cols, "columns"), to_host(cols, mode)
+    assert list(other) == list(plain) == sorted(cols)  # one order (device_get's), not the groups'
     for k in cols:
-        assert pack[k].dtype == plain[k].dtype and pack[k].shape == (5,)
-        np.testing.assert_array_equal(pack[k], plain[k], err_msg=k)
-    # a whole sweep copied packed (the GPU's way) gives the same results folder
-    monkeypatch.setenv("UAVLAND_SWEEP_PACKED", "1")
-    assert packed()
+        assert isinstance(other[k], np.ndarray) and other[k].dtype == plain[k].dtype and other[k].shape == (5,)
+        np.testing.assert_array_equal(other[k], plain[k], err_msg=k)
+    # a whole sweep copied this way gives the same results folder
+    monkeypatch.setenv("UAVLAND_SWEEP_COPY", mode)
+    assert copy_mode() == mode
     run(parse(small(2)), tmp_path / "res", log=quiet, tty=False)
     assert_same_results(frame(reference), frame(tmp_path / "res"))
-    monkeypatch.setenv("UAVLAND_SWEEP_PACKED", "yes")
-    with pytest.raises(ConfigError, match="UAVLAND_SWEEP_PACKED: expected 0 or 1"):
-        packed()
+    monkeypatch.setenv("UAVLAND_SWEEP_COPY", "fast")
+    with pytest.raises(ConfigError, match="UAVLAND_SWEEP_COPY: expected one of columns, packed, pinned"):
+        copy_mode()
 
 
 def test_rows_and_columns(reference):

@@ -31,21 +31,21 @@ from uavland_jax.sweep.sampling import DesignSpace
 _THROTTLE_ENV = "UAVLAND_SWEEP_THROTTLE_S"
 _IN_FLIGHT = 2  # chunks computed ahead of the writers, per writer (bounds host memory)
 _WRITERS_ENV = "UAVLAND_SWEEP_WRITERS"
-_PACKED_ENV = "UAVLAND_SWEEP_PACKED"
+_COPY_ENV = "UAVLAND_SWEEP_COPY"
 
 
 def writer_count() -> int:
     """Threads that build and write chunk files: $UAVLAND_SWEEP_WRITERS, else half the host's
-    cores, 1 to 8 (parquet encoding and the arrow conversion release the GIL; on a GPU host the
-    writing, not the evaluation, bounds a linear sweep: on the H100 host's 16 cores, parquet
-    with fsync went from 0.9e6 rows/s on one thread to 3.1e6 on 8, `benchmarks/bench_io.py`,
-    reports/benchmarks.md)."""
+    cores, 1 to 4 (parquet encoding and the arrow conversion release the GIL; on a GPU host the
+    writing, not the evaluation, bounds a linear sweep). On an H200 host's 16 cores (seventh
+    session, 16 chunks of 2^20 model-free designs, `bench_sweep.py`) 4 writers ran the sweep at
+    5.2e6 designs/s end to end and 8 at 4.6e6, one run each: reports/benchmarks.md."""
     env = os.environ.get(_WRITERS_ENV, "").strip()
     if env:
         if not env.isdigit() or int(env) < 1:
             raise ConfigError(f"{_WRITERS_ENV}: expected a positive integer, found {env!r}")
         return int(env)
-    return max(1, min(8, (os.cpu_count() or 2) // 2))
+    return max(1, min(4, (os.cpu_count() or 2) // 2))
 
 
 def plan(config: SweepConfig, space: DesignSpace | None = None) -> dict[str, Any]:
@@ -116,29 +116,42 @@ def _stack(columns: tuple) -> jax.Array:
     return jnp.stack(columns)
 
 
-def packed() -> bool:
-    """Whether chunks go to the host packed (`to_host`): $UAVLAND_SWEEP_PACKED (0/1), else no.
-    On an H100 (seventh session, `bench_sweep.py`, 28 stored columns of 2^20 designs) the packed
-    copy was not faster: 8.2e6 designs/s against 8.8e6 column by column; on the CPU the columns
-    are in host memory already, and packing is one more copy."""
-    env = os.environ.get(_PACKED_ENV, "").strip()
-    if env:
-        if env not in ("0", "1"):
-            raise ConfigError(f"{_PACKED_ENV}: expected 0 or 1, found {env!r}")
-        return env == "1"
-    return False
+COPIES = ("columns", "packed", "pinned")
 
 
-def to_host(columns: dict[str, jax.Array], pack: bool | None = None) -> dict[str, np.ndarray]:
-    """Device columns to host arrays, in one `device_get`.
+def copy_mode() -> str:
+    """How chunks go to the host (`to_host`): $UAVLAND_SWEEP_COPY, else "columns".
 
-    Packed (`pack`, default `packed()`): the columns of each (dtype, shape) are first stacked on
-    the device into one array, so a chunk crosses to the host as a few large copies rather than
-    one per column; the host columns are rows of those arrays (views, no further copy). Either
-    way the keys come sorted, as `jax.device_get` returns a dict (the chunk files' column order).
+    On an H100 (seventh session, `bench_sweep.py`, 28 stored columns of 2^20 designs) "packed"
+    was not faster than "columns" (8.2e6 against 8.8e6 designs/s); on the CPU the columns are in
+    host memory already, and packing is one more copy. "pinned" is not measured on a GPU yet.
     """
-    if not (packed() if pack is None else pack):
+    env = os.environ.get(_COPY_ENV, "").strip()
+    if env and env not in COPIES:
+        raise ConfigError(f"{_COPY_ENV}: expected one of {', '.join(COPIES)}, found {env!r}")
+    return env or "columns"
+
+
+def to_host(columns: dict[str, jax.Array], mode: str | None = None) -> dict[str, np.ndarray]:
+    """Device columns to host numpy arrays, every copy started before the first is waited for.
+
+    Modes (`mode`, default `copy_mode()`):
+      columns: one `jax.device_get` of the dict (one copy per column, into pageable memory);
+      packed: the columns of each (dtype, shape) stacked on the device first, so that a chunk
+        crosses as a few large copies; the host columns are rows of those arrays (views);
+      pinned: each column `device_put` to its sharding's "pinned_host" memory (a DMA into
+        page-locked host memory), then viewed as numpy.
+    Every mode gives the same arrays, keys sorted as `jax.device_get` returns a dict (the chunk
+    files' column order).
+    """
+    mode = copy_mode() if mode is None else mode
+    if mode == "columns":
         return {k: np.asarray(v) for k, v in jax.device_get(columns).items()}
+    if mode == "pinned":
+        moved = {k: jax.device_put(v, v.sharding.with_memory_kind("pinned_host")) for k, v in columns.items()}
+        return {k: np.asarray(moved[k]) for k in sorted(columns)}
+    if mode != "packed":
+        raise ValueError(f"mode: expected one of {COPIES}, found {mode!r}")
     groups: dict[tuple, list[str]] = {}
     for name, value in columns.items():
         groups.setdefault((str(value.dtype), value.shape), []).append(name)
@@ -152,7 +165,6 @@ def _columns(space: DesignSpace, case: Case, out: dict[str, jax.Array], start: i
              n: int) -> dict[str, np.ndarray]:
     """Host columns of one case of one chunk, padding dropped, in output order."""
     selected = _stored(space, out)
-    # one device_get: every column's copy to the host starts before the first is waited for
     host = {k: v[:n] for k, v in to_host(selected).items()}
     cols: dict[str, np.ndarray] = {
         "design": np.arange(start, start + n, dtype=np.int64),
@@ -389,4 +401,4 @@ def dry_run(config: SweepConfig, devices: list[Any] | None = None, time_it: bool
     return "\n".join(lines)
 
 
-__all__ = ["Progress", "chunk_table", "dry_run", "host_table", "packed", "plan", "run", "to_host"]
+__all__ = ["Progress", "chunk_table", "dry_run", "copy_mode", "host_table", "plan", "run", "to_host"]
