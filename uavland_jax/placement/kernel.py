@@ -3,8 +3,10 @@
 One kernel per signature (n states, p inputs, K given or not): `placement_pallas_many` puts the
 problems of one signature on the lanes of one kernel, so a design compiles one kernel per distinct
 axis shape, not one per axis (`controllers.design`: model-free 1, coupled 2, decoupling 2; with the
-exact model decoupling x, y stay on XLA and z, psi share 1). That is expected to cut the compile
-time on the GPU, where each Triton kernel compiles slowly; not measured yet.
+exact model decoupling x, y stay on XLA and z, psi share 1). A signature in `SPLIT` (decoupling
+x, y) runs as two kernels: its controllability measure, then the placement, which reads it
+(fewer live values per kernel; on an H100 7% slower than one kernel but compiled in 49 s against
+85 s, reports/benchmarks.md).
 
 Why: the XLA path (`acker`, `diagnose`) is written on `(..., n, n)` arrays; on a GPU XLA runs it
 as tens of kernels (each small product, elimination step and reduction its own), each reading and
