@@ -6,7 +6,7 @@ import os
 os.environ.setdefault("JAX_ENABLE_X64", "1")
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 # in-process CLI tests must not turn on the persistent compilation cache for the whole worker
-os.environ.setdefault("UAVLAND_COMPILE_CACHE", "off")
+os.environ["UAVLAND_COMPILE_CACHE"] = "off"
 
 # importing the package sets its XLA CPU flag (uavland_jax/__init__.py) before any backend starts
 import jax  # noqa: E402

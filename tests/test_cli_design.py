@@ -49,16 +49,20 @@ def test_compile_cache_is_written_and_reused(tmp_path):
     import sys
 
     cache = tmp_path / "cache"
-    env = {**os.environ, "UAVLAND_COMPILE_CACHE": str(cache)}
+    # JAX's debug log says when a program comes from the persistent cache
+    env = {**os.environ, "UAVLAND_COMPILE_CACHE": str(cache), "JAX_LOGGING_LEVEL": "DEBUG"}
+    hit = "Persistent compilation cache hit"
     cmd = [sys.executable, "-m", "uavland_jax.cli", "design", "-c", "decoupling"]
     first = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
     assert first.returncode == 0, first.stderr
+    assert hit not in first.stderr
     entries = sorted(p.name for p in cache.iterdir())
     assert entries, "no compiled program was cached"
     second = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300)
     assert second.returncode == 0, second.stderr
     assert second.stdout == first.stdout
-    assert sorted(p.name for p in cache.iterdir()) == entries  # reused, not compiled again
+    assert hit in second.stderr  # read back, not compiled again
+    assert sorted(p.name for p in cache.iterdir()) == entries
     off = subprocess.run([*cmd[:3], "--no-compile-cache", *cmd[3:]],
                          env={**env, "UAVLAND_COMPILE_CACHE": str(tmp_path / "c2")},
                          capture_output=True, text=True, timeout=300)

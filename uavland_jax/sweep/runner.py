@@ -292,6 +292,9 @@ def run(config: SweepConfig, out: str | Path, resume: bool = False, devices: lis
     t0 = time.monotonic()
     computed = 0
     if todo:
+        # bad $UAVLAND_SWEEP_WRITERS / $UAVLAND_SWEEP_COPY are errors before any compile, not in a writer
+        writers = writer_count()
+        copy_mode()
         compiled = _Compiled(space, config, chunk, devices)
         n_of = lambda c: min(chunk, space.size - c * chunk)  # noqa: E731
         progress = Progress(sum(n_of(c) for c in mine), sum(n_of(c) for c in mine if c in done), log, tty)
@@ -307,7 +310,6 @@ def run(config: SweepConfig, out: str | Path, resume: bool = False, devices: lis
                 time.sleep(throttle)
 
         pending: list[Future] = []
-        writers = writer_count()
         with ThreadPoolExecutor(max_workers=writers, thread_name_prefix="uavland-writer") as pool:
             for c in todo:
                 outs = {case: compiled(case, c * chunk) for case in compiled.cases}
