@@ -51,6 +51,8 @@ def main() -> None:
     ap.add_argument("--backend", default=None, choices=["xla", "pallas"], help="gain design backend override")
     ap.add_argument("--store-constants", choices=["true", "false"], default=None,
                     help="override [run] store_constants")
+    ap.add_argument("--float32", nargs="+", default=None, metavar="PATTERN",
+                    help="override [run] float32 (stored float64 columns written as float32)")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--no-e2e", action="store_true", help="skip the end-to-end run")
     args = ap.parse_args()
@@ -66,6 +68,8 @@ def main() -> None:
         data["run"]["backend"] = args.backend
     if args.controllers:
         data["controllers"] = args.controllers.split(",")
+    if args.float32:
+        data["run"]["float32"] = args.float32
     if args.store_constants:
         data["run"]["store_constants"] = args.store_constants == "true"
     config = parse(data, args.config)
@@ -115,6 +119,7 @@ def main() -> None:
             "chunk_size": chunk, "chunks": plan["chunks"], "columns": table.num_columns,
             "compression": config.run.compression, "store_constants": config.run.store_constants,
             "copy": runner_mod.copy_mode(), "writers": runner_mod.writer_count(),
+            "float32": config.run.float32,
             "compile_s": round(compile_s, 2),
             "eval_designs_per_s": chunk / eval_s, "d2h_designs_per_s": chunk / d2h_s,
             "d2h_packed_designs_per_s": chunk / d2h_packed_s,

@@ -96,6 +96,8 @@ BAD = [
     ("empty column list", cfg(run={"columns": []}), ["run.columns", "at least 1 item", "found []"]),
     ("design backend", cfg(run={"backend": "cuda"}), ["run.backend: expected 'xla' or 'pallas', found 'cuda'"]),
     ("store constants", cfg(run={"store_constants": 1}), ["run.store_constants: expected: a valid boolean", "found 1"]),
+    ("float32 not a list", cfg(run={"float32": "w0_*"}), ["run.float32", "a valid list", "found 'w0_*'"]),
+    ("empty float32 list", cfg(run={"float32": []}), ["run.float32", "at least 1 item", "found []"]),
     ("chunk size", cfg(run={"chunk_size": 0}),
      ["run.chunk_size: expected: greater than or equal to 1", "found 0"]),
 ]

@@ -141,6 +141,25 @@ def test_host_copies_equal_the_column_copy(reference, tmp_path, monkeypatch, mod
         copy_mode()
 
 
+def test_float32_columns(reference, tmp_path):
+    # `[run] float32`: the named float64 columns are stored as float32, equal to the float64
+    # results rounded; everything else is untouched
+    data = small(1000)
+    data["run"]["float32"] = ["w0_*", "alpha*"]
+    run(parse(data), tmp_path / "res", log=quiet, tty=False)
+    ref, got = frame(reference), frame(tmp_path / "res")
+    assert list(got.columns) == list(ref.columns)
+    single = [c for c in ref.columns if c.startswith(("w0_", "alpha")) and ref[c].dtype == np.float64]
+    assert len(single) >= 4, single
+    for col in ref.columns:
+        if col in single:
+            assert got[col].dtype == np.float32, col
+            np.testing.assert_array_equal(got[col].to_numpy(), ref[col].to_numpy().astype(np.float32), err_msg=col)
+        else:
+            assert got[col].dtype == ref[col].dtype, col
+    assert_same_results(ref.drop(columns=single), got.drop(columns=single))
+
+
 def test_rows_and_columns(reference):
     df = frame(reference)
     for col in ("design", "controller", "model", "level", "ok", "status", "m", "l", "k_theta", "f", "dm",

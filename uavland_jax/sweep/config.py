@@ -21,6 +21,7 @@ Layout of a config (every table and key is optional except `name`)::
     chunk_size = 65536            # designs per jit call (last chunk padded)
     backend = "xla"               # gain design: "xla" or "pallas" (fused kernel, for the GPU)
     store_constants = true        # false: parameters fixed over the sweep go to the manifest once
+    float32 = ["w0_*", "zeta_*"]  # stored float64 columns written as float32 (default: none)
 
     [plant]                       # Plant fields of the design plant (default Plant.ardrone())
     l = { linspace = [0.0, 0.2, 21] }
@@ -369,6 +370,11 @@ class Run(_Model):
     # them back as columns, so its DataFrame is the same. Chunk files read by other tools then lack
     # them. Saves copying and writing ~8 of the ~36 columns of `million.toml`.
     store_constants: Annotated[bool, Strict()] = True
+    # Stored float64 columns to write as float32 (fnmatch patterns, e.g. ["w0_*", "zeta_*"]); None:
+    # none. The cast is made on the device, after evaluation in float64 and before the copy to the
+    # host, so those columns cost half the copy and the bytes (7 significant digits: fine for
+    # maps, not for gains that are to be reused).
+    float32: list[Annotated[str, Field(min_length=1)]] | None = Field(default=None, min_length=1)
 
 
 class SweepConfig(_Model):

@@ -103,12 +103,16 @@ class _Compiled:
 
 def _stored(space: DesignSpace, out: dict[str, jax.Array]) -> dict[str, jax.Array]:
     """The outputs of one case that its chunk file stores: `[run] columns` (ok, status and the
-    parameters always), less the constant parameters where `store_constants` is false."""
+    parameters always), less the constant parameters where `store_constants` is false, with the
+    float64 columns that `[run] float32` names cast to float32."""
     keep = space.config.run.columns
     skip = set() if space.config.run.store_constants else set(space.constants)
-    return {k: v for k, v in out.items() if k not in skip and (
-            keep is None or k in ("ok", "status") or k in space.columns
-            or any(fnmatch.fnmatchcase(k, p) for p in keep))}
+    stored = {k: v for k, v in out.items() if k not in skip and (
+              keep is None or k in ("ok", "status") or k in space.columns
+              or any(fnmatch.fnmatchcase(k, p) for p in keep))}
+    single = space.config.run.float32 or []  # `[run] float32`: cast on the device, before the copy
+    return {k: v.astype(jnp.float32) if v.dtype == jnp.float64 and any(fnmatch.fnmatchcase(k, p) for p in single)
+            else v for k, v in stored.items()}
 
 
 @jax.jit
