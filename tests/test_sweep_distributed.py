@@ -84,9 +84,10 @@ def clean(tmp_path_factory) -> Path:
 
 
 @pytest.mark.slow
-def test_four_devices_equal_one(clean, tmp_path):
+@pytest.mark.parametrize("copy", ["columns", "pinned", "packed"])  # runner.to_host's modes
+def test_four_devices_equal_one(clean, tmp_path, copy):
     out = tmp_path / "res"
-    finish(spawn(out, env={"XLA_FLAGS": "--xla_force_host_platform_device_count=4"}))
+    finish(spawn(out, env={"XLA_FLAGS": "--xla_force_host_platform_device_count=4", "UAVLAND_SWEEP_COPY": copy}))
     manifest = read_manifest(out)
     assert len(manifest["devices"]["local_devices"]) == 4  # the design axis was split four ways
     assert_same(frame(clean), frame(out))
