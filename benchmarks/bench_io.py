@@ -36,10 +36,6 @@ import pyarrow.parquet as pq
 jax.config.update("jax_enable_x64", True)
 
 
-class _Done(Exception):
-    """`--no-disk`: skip the disk and parquet part."""
-
-
 def best(fn, repeat: int) -> float:
     times = []
     for _ in range(repeat):
@@ -47,6 +43,47 @@ def best(fn, repeat: int) -> float:
         fn()
         times.append(time.perf_counter() - t)
     return min(times)
+
+
+def disk_and_parquet(args, res: dict) -> None:
+    """The disk with fsync, and parquet per compression and thread count, into `res`."""
+    n, k = args.rows, args.columns
+    nbytes = n * k * 8
+    tmp = Path(tempfile.mkdtemp(prefix="bench_io_", dir=args.dir))
+    try:
+        block = np.random.default_rng(0).bytes(64 << 20)
+
+        def disk() -> None:
+            with open(tmp / "disk.bin", "wb") as f:
+                for _ in range(max(1, args.disk_MB // 64)):
+                    f.write(block)
+                f.flush()
+                os.fsync(f.fileno())
+            os.remove(tmp / "disk.bin")
+
+        res["disk_MB"] = args.disk_MB
+        res["disk_GB_per_s"] = (args.disk_MB // 64 * 64 << 20) / best(disk, args.repeat) / 1e9
+        rng = np.random.default_rng(1)
+        table = pa.Table.from_arrays([pa.array(rng.standard_normal(n)) for _ in range(k)],
+                                     names=[f"c{i}" for i in range(k)])
+        res["parquet"] = {}
+        for comp in args.compressions:
+            for t in args.threads:
+                def write(i: int, comp=comp) -> None:
+                    path = tmp / f"p{i}.parquet"
+                    with open(path, "wb") as f:
+                        pq.write_table(table, f, compression=None if comp == "none" else comp)
+                        f.flush()
+                        os.fsync(f.fileno())
+
+                def many(t=t, write=write) -> None:
+                    with ThreadPoolExecutor(t) as pool:
+                        list(pool.map(write, range(t)))
+
+                s = best(many, args.repeat)
+                res["parquet"][f"{comp}_x{t}"] = {"rows_per_s": t * n / s, "GB_per_s": t * nbytes / s / 1e9}
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
 
 
 def main() -> None:
@@ -90,45 +127,8 @@ def main() -> None:
     dst = np.empty_like(host)
     res["host_copy_GB_per_s"] = nbytes / best(lambda: np.copyto(dst, host), args.repeat) / 1e9
 
-    tmp = Path(tempfile.mkdtemp(prefix="bench_io_", dir=args.dir))
-    try:
-        if args.no_disk:
-            raise _Done
-        block = np.random.default_rng(0).bytes(64 << 20)
-
-        def disk() -> None:
-            with open(tmp / "disk.bin", "wb") as f:
-                for _ in range(max(1, args.disk_MB // 64)):
-                    f.write(block)
-                f.flush()
-                os.fsync(f.fileno())
-            os.remove(tmp / "disk.bin")
-
-        res["disk_MB"] = args.disk_MB
-        res["disk_GB_per_s"] = (args.disk_MB // 64 * 64 << 20) / best(disk, args.repeat) / 1e9
-        rng = np.random.default_rng(1)
-        table = pa.Table.from_arrays([pa.array(rng.standard_normal(n)) for _ in range(k)],
-                                     names=[f"c{i}" for i in range(k)])
-        res["parquet"] = {}
-        for comp in args.compressions:
-            for t in args.threads:
-                def write(i: int, comp=comp) -> None:
-                    path = tmp / f"p{i}.parquet"
-                    with open(path, "wb") as f:
-                        pq.write_table(table, f, compression=None if comp == "none" else comp)
-                        f.flush()
-                        os.fsync(f.fileno())
-
-                def many(t=t, write=write) -> None:
-                    with ThreadPoolExecutor(t) as pool:
-                        list(pool.map(write, range(t)))
-
-                s = best(many, args.repeat)
-                res["parquet"][f"{comp}_x{t}"] = {"rows_per_s": t * n / s, "GB_per_s": t * nbytes / s / 1e9}
-    except _Done:
-        pass
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+    if not args.no_disk:
+        disk_and_parquet(args, res)
     res = json.loads(json.dumps(res), parse_float=lambda s: float(f"{float(s):.4g}"))
     print(json.dumps(res, indent=1))
     if args.out:

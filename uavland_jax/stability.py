@@ -179,9 +179,10 @@ def _is_hurwitz_monic(c: list[jax.Array]) -> jax.Array:
 def _monic_columns(c: list[jax.Array]) -> tuple[jax.Array, jax.Array, list[jax.Array]]:
     """(finite, R, monic columns): whether every coefficient and the Cauchy root bound R
     (`root_bound`) are finite, R (1 where not), and c / c[0] (ones where not finite)."""
-    R = 1.0 + functools.reduce(jnp.maximum, [jnp.abs(ck / c[0]) for ck in c[1:]])  # `root_bound`
+    monic = [ck / c[0] for ck in c]
+    R = 1.0 + functools.reduce(jnp.maximum, [jnp.abs(mk) for mk in monic[1:]])  # `root_bound`
     finite = functools.reduce(jnp.logical_and, [jnp.isfinite(ck) for ck in c]) & jnp.isfinite(R)
-    return finite, jnp.where(finite, R, 1.0), [jnp.where(finite, ck / c[0], 1.0) for ck in c]
+    return finite, jnp.where(finite, R, 1.0), [jnp.where(finite, mk, 1.0) for mk in monic]
 
 
 def _stable_columns(c: list[jax.Array]) -> jax.Array:

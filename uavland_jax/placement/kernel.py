@@ -275,11 +275,6 @@ def _lanes(x: jax.Array, batch: tuple[int, ...], trailing: int) -> list[jax.Arra
 Problem = tuple[jax.Array, jax.Array, jax.Array, jax.Array | None]  # A, B, poles, K or None
 
 
-def split_default(n: int, p: int, given_K: bool) -> bool:
-    """Whether a signature's controllability measure runs as a kernel of its own (`SPLIT`)."""
-    return (n, p, given_K) in SPLIT
-
-
 def placement_pallas_many(problems: dict[str, Problem], interpret: bool | None = None,
                           split: bool | None = None) -> dict[str, Placement]:
     """`placement_pallas` on several problems, one Pallas kernel per signature (n, p, K given).
@@ -336,7 +331,7 @@ def placement_pallas_many(problems: dict[str, Problem], interpret: bool | None =
         # Triton, not Mosaic GPU (jax's default for pallas_call on CUDA): Mosaic's copies have no float64
         params = pltriton.CompilerParams(num_warps=BLOCK // 32, num_stages=1)
         name = f"placement_n{n}_p{p}" + ("_K" if given_K else "")
-        sig_split = split_default(n, p, given_K) if split is None else split
+        sig_split = (n, p, given_K) in SPLIT if split is None else split
         if sig_split:
             n_ab = n * n + n * p  # A and B come first among the inputs
             ctrb = pl.pallas_call(
