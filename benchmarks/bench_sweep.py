@@ -13,6 +13,10 @@ Prints one JSON line: the device, the plan, and
   d2h_pinned_designs_per_s  the same through pinned host memory (`mode="pinned"`); d2h_equal:
                        every mode gave the same values;
   write_designs_per_s  building the arrow table and writing one chunk file (host side only);
+  parts_designs_per_s  (--parts) each of the chunk's three programs alone: parameter generation,
+                       gain design, result columns;
+  summary_designs_per_s  (a config with [summary]) evaluation plus the on-device maps and best
+                       rows of the chunk, and their copy to the host;
   e2e_designs_per_s    `uavland_jax.sweep.run` into a fresh folder (compilation excluded: the
                        chunk functions compiled above are memoised and reused), evaluation
                        overlapped with writing.
@@ -33,6 +37,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import uavland_jax  # noqa: F401  (float64 on)
+from uavland_jax.sweep import evaluate as evaluate_mod
 from uavland_jax.sweep import load_config, parse
 from uavland_jax.sweep import runner as runner_mod
 from uavland_jax.sweep.sampling import DesignSpace
@@ -53,6 +58,8 @@ def main() -> None:
                     help="override [run] store_constants")
     ap.add_argument("--float32", nargs="+", default=None, metavar="PATTERN",
                     help="override [run] float32 (stored float64 columns written as float32)")
+    ap.add_argument("--rows", choices=["true", "false"], default=None, help="override [run] rows")
+    ap.add_argument("--parts", action="store_true", help="time the chunk's three programs one by one")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--no-e2e", action="store_true", help="skip the end-to-end run")
     args = ap.parse_args()
@@ -72,6 +79,8 @@ def main() -> None:
         data["run"]["float32"] = args.float32
     if args.store_constants:
         data["run"]["store_constants"] = args.store_constants == "true"
+    if args.rows:
+        data["run"]["rows"] = args.rows == "true"
     config = parse(data, args.config)
     space = DesignSpace(config)
     plan = runner_mod.plan(config, space)
@@ -126,6 +135,33 @@ def main() -> None:
             "d2h_pinned_designs_per_s": chunk / d2h_pinned_s, "d2h_equal": same,
             "write_designs_per_s": chunk / write_s, "chunk_file_MB": round(chunk_bytes / 1e6, 1),
         }
+        if args.parts:
+            def time_parts(c) -> dict[str, float]:
+                gen, des, ev = compiled.fns[c].parts
+                p = jax.block_until_ready(gen(jnp.int64(0), compiled.table))
+                d = jax.block_until_ready(des(p))
+                jax.block_until_ready(ev(p, d))
+                # the columns program as it was before `runner.selection`: every column returned
+                ev_all = jax.jit(lambda p, d: tuple(evaluate_mod.evaluate_chunk(space, c, p, d).values()))
+                jax.block_until_ready(ev_all(p, d))
+                return {
+                    "gen": chunk / best(lambda: jax.block_until_ready(gen(jnp.int64(0), compiled.table))),
+                    "design": chunk / best(lambda: jax.block_until_ready(des(p))),
+                    "columns": chunk / best(lambda: jax.block_until_ready(ev(p, d))),
+                    "columns_returned": len(jax.eval_shape(ev, p, d)),
+                    "columns_all": chunk / best(lambda: jax.block_until_ready(ev_all(p, d))),
+                    "columns_all_returned": len(jax.eval_shape(ev_all, p, d)),
+                }
+
+            parts = {f"{c.controller}/{c.model}": time_parts(c) for c in compiled.cases}
+            result["parts_designs_per_s"] = {k: {n: float(f"{v:.4g}") for n, v in d.items()} for k, d in parts.items()}
+        if compiled.reducers:
+            def summarize():
+                sums = {c: compiled.summarize(c, compiled(c, 0), 0) for c in compiled.cases}
+                return jax.device_get(list(sums.values()))
+            summarize()
+            result["summary_designs_per_s"] = chunk / best(summarize)
+            result["rows"] = config.run.rows
         if not args.no_e2e:
             t = time.perf_counter()
             runner_mod.run(config, tmp / "e2e", log=lambda s: None, tty=False)

@@ -7,6 +7,7 @@
 #                                                   kernel-1e6 sweep-mf-pallas kernel-dec
 #                                                   tune-rest-fast (no equal-wall-time search) io
 #                                                   ptx-split kernel-dec-split io-d2h
+#                                                   sweep-maps sweep-maps-rows sweep-mf-copy sweep-parts
 #
 # Run from the repository root on a machine whose Python lacks mujoco / pydantic / control: the
 # wheels in .whl/ and .whl_extra/ (cp312; how to fetch them: reports/benchmarks.md) are installed
@@ -72,6 +73,20 @@ for stage in "$@"; do
               --out "$OUT/kernel_ptx_split.json" ;;
     io-d2h) timeout 60 python3 benchmarks/bench_io.py --rows 1048576 --columns 28 --no-disk --repeat 3 \
               --out "$OUT/io_d2h.json" ;;
+    # eighth session: the decoupling sweep kept as on-device maps (run.rows = false), then the same
+    # sweep with rows (JAX's persistent cache in /tmp/jaxcache: the second compiles nothing new)
+    sweep-maps) JAX_COMPILATION_CACHE_DIR=/tmp/jaxcache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=0 \
+              timeout 300 python3 benchmarks/bench_sweep.py --config sweeps/million_maps.toml --backend pallas \
+              --designs 33554432 --chunk-size 2097152 --parts --repeat 3 ;;
+    sweep-maps-rows) JAX_COMPILATION_CACHE_DIR=/tmp/jaxcache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=0 \
+              timeout 200 python3 benchmarks/bench_sweep.py --config sweeps/million_maps.toml --backend pallas \
+              --designs 8388608 --chunk-size 2097152 --rows true --repeat 2 ;;
+    # model-free rows, 16 chunks of 2^20: the default copy, pinned host memory, pinned + float32
+    sweep-mf-copy) set -f; for mode in columns pinned pinned-f32; do
+              f32=; [ "$mode" = pinned-f32 ] && f32="--float32 w0_* zeta_* alpha* pole_error_* ctrb_*"
+              UAVLAND_SWEEP_COPY=${mode%-f32} timeout 100 python3 benchmarks/bench_sweep.py --repeat 2 \
+                --controllers model_free --designs 16777216 --chunk-size 1048576 $f32; done; set +f ;;
+    sweep-parts) timeout 200 python3 benchmarks/bench_sweep.py --repeat 3 --backend pallas --parts ;;
     io) timeout 150 python3 benchmarks/bench_io.py --rows 1048576 --columns 28 --threads 1 4 8 16 \
               --compressions none snappy --disk-MB 4096 --repeat 2 --out "$OUT/io.json" ;;
     *) echo "unknown stage $stage"; continue ;;

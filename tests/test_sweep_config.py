@@ -17,6 +17,9 @@ def cfg(**kw):
     return {"name": "t", **kw}
 
 
+L = {"l": {"uniform": [0.01, 0.2]}}  # one swept parameter, for the summary rows
+
+
 # (id, config, substrings every one of which the message must contain: key, expectation, value)
 BAD = [
     ("unknown top key", cfg(foo=1), ["foo: unknown key", "expected one of", "'plant'", "found 1"]),
@@ -98,6 +101,41 @@ BAD = [
     ("store constants", cfg(run={"store_constants": 1}), ["run.store_constants: expected: a valid boolean", "found 1"]),
     ("float32 not a list", cfg(run={"float32": "w0_*"}), ["run.float32", "a valid list", "found 'w0_*'"]),
     ("empty float32 list", cfg(run={"float32": []}), ["run.float32", "at least 1 item", "found []"]),
+    ("rows off without summary", cfg(run={"rows": False}),
+     ["run.rows: expected true when the config has no [summary]"]),
+    ("rows not a bool", cfg(run={"rows": "no"}), ["run.rows: expected: a valid boolean", "found 'no'"]),
+    ("map without name", cfg(summary={"maps": [{"axes": ["l"]}]}), ["summary.maps.0.name", "Field required"]),
+    ("map name", cfg(plant=L, sampling={"n": 2}, summary={"maps": [{"name": "a b", "axes": ["l"]}]}),
+     ["summary.maps[0].name: expected an identifier, found 'a b'"]),
+    ("two maps one name", cfg(plant=L, sampling={"n": 2}, summary={"maps": [{"name": "a"}, {"name": "a"}]}),
+     ["summary.maps[1].name: expected distinct map names, found 'a' twice"]),
+    ("four axes", cfg(summary={"maps": [{"name": "a", "axes": ["l", "m", "J_xx", "J_yy"]}]}),
+     ["summary.maps.0.axes", "at most 3 items"]),
+    ("fixed axis", cfg(plant=L, sampling={"n": 2}, summary={"maps": [{"name": "a", "axes": ["m"]}]}),
+     ["summary.maps[0].axes: expected swept parameters or result columns, found 'm', which is fixed"]),
+    ("axis without range", cfg(plant=L, sampling={"n": 2}, summary={"maps": [{"name": "a", "axes": ["alpha"]}]}),
+     ["summary.maps[0].range.alpha: expected [lo, hi] for the axis 'alpha'", "found none"]),
+    ("empty axis range", cfg(plant=L, sampling={"n": 2},
+                             summary={"maps": [{"name": "a", "axes": ["alpha"], "range": {"alpha": [1.0, 1.0]}}]}),
+     ["summary.maps[0].range.alpha: expected lo < hi, found [1, 1]"]),
+    ("log axis through zero", cfg(plant=L, sampling={"n": 2}, summary={"maps": [
+        {"name": "a", "axes": ["alpha"], "range": {"alpha": [0.0, 1.0]}, "log": {"alpha": True}}]}),
+     ["summary.maps[0].range.alpha: expected lo > 0 for a log axis, found [0, 1]"]),
+    ("range of no axis", cfg(plant=L, sampling={"n": 2},
+                             summary={"maps": [{"name": "a", "axes": ["l"], "range": {"m": [1.0, 2.0]}}]}),
+     ["summary.maps[0].range.m: expected one of the axes ['l'], found 'm'"]),
+    ("zero bins", cfg(plant=L, sampling={"n": 2}, summary={"maps": [{"name": "a", "axes": ["l"], "bins": 0}]}),
+     ["summary.maps.0.bins", "greater than or equal to 1", "found 0"]),
+    ("too many cells", cfg(plant={"l": {"uniform": [0.01, 0.2]}, "m": {"uniform": [0.2, 1.0]}}, sampling={"n": 2},
+                           summary={"maps": [{"name": "a", "axes": ["l", "m"], "bins": 4096}]}),
+     ["summary.maps[0].bins: expected at most 4194304 cells, found 16777216"]),
+    ("map filter", cfg(summary={"maps": [{"name": "a", "where": "stable"}]}),
+     ["summary.maps.0.where: expected 'all' or 'ok'", "found 'stable'"]),
+    ("best without by", cfg(summary={"best": {"k": 3}}), ["summary.best.by", "Field required"]),
+    ("best order", cfg(summary={"best": {"by": "alpha", "order": "up"}}),
+     ["summary.best.order: expected 'max' or 'min'", "found 'up'"]),
+    ("best k", cfg(summary={"best": {"by": "alpha", "k": 0}}),
+     ["summary.best.k: expected: greater than or equal to 1", "found 0"]),
     ("chunk size", cfg(run={"chunk_size": 0}),
      ["run.chunk_size: expected: greater than or equal to 1", "found 0"]),
 ]

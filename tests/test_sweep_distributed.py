@@ -18,6 +18,7 @@ import pytest
 
 from uavland_jax.sweep import load, parse, run
 from uavland_jax.sweep.storage import done_chunks, read_manifest
+from uavland_jax.sweep.summary import load_summary
 
 ROOT = Path(__file__).resolve().parent.parent
 CONFIG = {
@@ -28,6 +29,10 @@ CONFIG = {
     "params": {"f": {"values": [0.5, 2.0]}},
     "sampling": {"n": 4},
     "run": {"chunk_size": 5},  # 24 designs: 5 chunks, the last padded
+    # on-device reductions too, so that sharding, two processes and resume are checked for them
+    "summary": {"maps": [{"name": "region", "axes": ["l", "m"], "bins": {"m": 3}, "values": ["alpha", "w0_y"]},
+                         {"name": "status", "axes": ["status"]}],
+                "best": {"by": "w0_y", "k": 4, "order": "min"}},
 }
 DRIVER = """
 import json, sys
@@ -65,8 +70,17 @@ def frame(path: Path) -> pd.DataFrame:
     return load(path).sort_values("design").reset_index(drop=True)
 
 
-def assert_same(a: pd.DataFrame, b: pd.DataFrame) -> None:
-    """Row for row; floats to 1e-12 relative (sharding or batch shape may change XLA's fusion)."""
+def assert_same(a: pd.DataFrame | Path, b: pd.DataFrame | Path) -> None:
+    """Row for row; floats to 1e-12 relative (sharding or batch shape may change XLA's fusion).
+    Given two results folders, their rows and their summaries (maps and best designs)."""
+    if isinstance(a, Path):
+        sa, sb = load_summary(a), load_summary(b)
+        assert set(sa.maps) == {"region", "status"} and sa.maps["region"]["n"].sum() == 24
+        for name in sa.maps:
+            pd.testing.assert_frame_equal(sa.maps[name], sb.maps[name], rtol=1e-12)
+        assert len(sa.best) == 4
+        pd.testing.assert_frame_equal(sa.best, sb.best, rtol=1e-12)
+        a, b = frame(a), frame(b)
     assert list(a.columns) == list(b.columns) and len(a) == len(b) == 24
     for col in a.columns:
         x, y = a[col].to_numpy(), b[col].to_numpy()
@@ -90,7 +104,7 @@ def test_four_devices_equal_one(clean, tmp_path, copy):
     finish(spawn(out, env={"XLA_FLAGS": "--xla_force_host_platform_device_count=4", "UAVLAND_SWEEP_COPY": copy}))
     manifest = read_manifest(out)
     assert len(manifest["devices"]["local_devices"]) == 4  # the design axis was split four ways
-    assert_same(frame(clean), frame(out))
+    assert_same(clean, out)
 
 
 def free_port() -> int:
@@ -108,7 +122,7 @@ def test_two_processes_share_the_chunks(clean, tmp_path):
     assert "process 0/2 has 3 chunks" in logs[0] and "process 1/2 has 2 chunks" in logs[1]
     manifest = read_manifest(out)
     assert manifest["complete"] and manifest["runs"][-1]["process_count"] == 2
-    assert_same(frame(clean), frame(out))
+    assert_same(clean, out)
 
 
 @pytest.mark.slow
@@ -132,4 +146,4 @@ def test_sigkill_then_resume_equals_clean_run(clean, tmp_path):
     manifest = run(parse(CONFIG), out, resume=True, log=lines.append, tty=False)
     assert manifest["complete"]
     assert f"{len(done)} done, {5 - len(done)} to compute" in lines[0]
-    assert_same(frame(clean), frame(out))
+    assert_same(clean, out)

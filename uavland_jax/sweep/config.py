@@ -375,6 +375,49 @@ class Run(_Model):
     # host, so those columns cost half the copy and the bytes (7 significant digits: fine for
     # maps, not for gains that are to be reused).
     float32: list[Annotated[str, Field(min_length=1)]] | None = Field(default=None, min_length=1)
+    # False: no row files; the sweep keeps only its `[summary]` (maps and best designs, reduced on
+    # the device), so nothing per design leaves the device and writing cannot fall behind.
+    rows: Annotated[bool, Strict()] = True
+
+
+Range = tuple[Number, Number]
+Bins = Annotated[int, Strict(), Field(ge=1, le=65536)]
+MAX_BINS = 1 << 22  # cells of one map (all cases together stay small next to a chunk)
+
+
+class MapSpec(_Model):
+    """A binned map of a sweep, reduced on the device chunk by chunk (`uavland_jax.sweep.summary`).
+
+    Each cell counts its designs and, for `ok` and every name in `values`, the count, sum, min and
+    max of the finite values of the designs there (`where = "ok"`: of the ok designs only).
+    """
+
+    name: str = Field(min_length=1)
+    axes: list[Annotated[str, Field(min_length=1)]] = Field(default_factory=list, max_length=3)
+    bins: Bins | dict[str, Bins] = 32
+    range: dict[str, Range] = Field(default_factory=dict)
+    log: dict[str, Annotated[bool, Strict()]] = Field(default_factory=dict)
+    values: list[Annotated[str, Field(min_length=1)]] = Field(default_factory=list)
+    where: Literal["all", "ok"] = "all"
+
+
+class BestSpec(_Model):
+    """The k best designs of each case by one column (rows with every stored column)."""
+
+    by: str = Field(min_length=1)
+    k: Int = Field(default=100, ge=1, le=100000)
+    order: Literal["max", "min"] = "max"
+
+
+class Summary(_Model):
+    """`[summary]`: on-device reductions written beside (or, with `run.rows = false`, instead
+    of) the rows: `[[summary.maps]]` and `[summary.best]`."""
+
+    maps: list[MapSpec] = Field(default_factory=list)
+    best: BestSpec | None = None
+
+    def empty(self) -> bool:
+        return not self.maps and self.best is None
 
 
 class SweepConfig(_Model):
@@ -398,6 +441,7 @@ class SweepConfig(_Model):
     poles: dict[Literal["model_free", "coupled", "decoupling"], dict[str, list[PoleEntry]]] = Field(
         default_factory=dict
     )
+    summary: Summary = Summary()
 
     @model_validator(mode="after")
     def _semantics(self) -> SweepConfig:
@@ -442,6 +486,7 @@ class SweepConfig(_Model):
         problems += self._check_ranges()
         problems += self._check_poles()
         problems += self._check_names()
+        problems += self._check_summary()
         if problems:
             raise ValueError("\n".join(problems))
         return self
@@ -506,6 +551,46 @@ class SweepConfig(_Model):
                         out.append(f"{key}[{i}]: {bad}")
         return out
 
+    def _check_summary(self) -> list[str]:
+        """`[summary]` names, bins and ranges; output columns are checked when the sweep is traced."""
+        out = []
+        if not self.run.rows and self.summary.empty():
+            out.append("run.rows: expected true when the config has no [summary] (false would store nothing)")
+        specs = self.tables()
+        names = [m.name for m in self.summary.maps]
+        for i, m in enumerate(self.summary.maps):
+            key = f"summary.maps[{i}]"
+            if not m.name.isidentifier():
+                out.append(f"{key}.name: expected an identifier, found {m.name!r}")
+            if names.count(m.name) > 1:
+                out.append(f"{key}.name: expected distinct map names, found {m.name!r} twice")
+            if len(set(m.axes)) != len(m.axes):
+                out.append(f"{key}.axes: expected distinct names, found {m.axes}")
+            for table in ("range", "log") + (("bins",) if isinstance(m.bins, dict) else ()):
+                for name in sorted(set(getattr(m, table)) - set(m.axes)):
+                    out.append(f"{key}.{table}.{name}: expected one of the axes {m.axes}, found {name!r}")
+            for name, (lo, hi) in m.range.items():
+                if not lo < hi:
+                    out.append(f"{key}.range.{name}: expected lo < hi, found [{lo:g}, {hi:g}]")
+                elif m.log.get(name) and lo <= 0:
+                    out.append(f"{key}.range.{name}: expected lo > 0 for a log axis, found [{lo:g}, {hi:g}]")
+            from uavland_jax.sweep.summary import resolve_axis  # imports this module
+
+            cells = 1
+            for name in m.axes:
+                spec = specs.get(name)
+                if isinstance(spec, Fixed) or (spec is None and name in field_names()):
+                    out.append(f"{key}.axes: expected swept parameters or result columns, "
+                               f"found {name!r}, which is fixed")
+                    continue
+                try:
+                    cells *= resolve_axis(self, m, name, key).bins
+                except ConfigError as err:
+                    out.append(str(err))
+            if cells > MAX_BINS:
+                out.append(f"{key}.bins: expected at most {MAX_BINS} cells, found {cells}")
+        return out
+
     def _check_names(self) -> list[str]:
         """Every name an expression uses is defined, and definitions are not circular."""
         out = []
@@ -562,6 +647,11 @@ class SweepConfig(_Model):
         data = self.model_dump(mode="json")
         for table in ("plant", "params", "eval_plant", "scenario"):
             data[table] = {k: _spec_data(v) for k, v in data[table].items()}
+        # a config without a summary hashes as before `[summary]` and `run.rows` existed
+        if self.summary.empty():
+            del data["summary"]
+        if self.run.rows:
+            del data["run"]["rows"]
         return data
 
     def hash(self) -> str:

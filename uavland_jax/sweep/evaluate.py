@@ -314,11 +314,16 @@ def hinge_columns(space: DesignSpace, case: Case, params: dict[str, jax.Array], 
 
 
 def chunk_function(space: DesignSpace, case: Case, padded: int,
-                   sharding: jax.sharding.Sharding | None = None) -> Callable[[jax.Array, jax.Array], dict]:
+                   sharding: jax.sharding.Sharding | None = None,
+                   select: Callable[[dict[str, jax.Array]], dict[str, jax.Array]] | None = None,
+                   ) -> Callable[[jax.Array, jax.Array], dict]:
     """Jitted f(start, table) -> parameter and result columns of designs start .. start + padded - 1.
 
     `sharding` (a `NamedSharding` over the design axis) splits the chunk over devices. A level
     with `Level.fused` False is called between the jitted programs (see `Level`).
+    `select` (traced): the result columns to return, e.g. the stored ones cast as stored
+    (`runner.selection`); columns it drops are not computed (XLA removes the code that only they
+    need) and never leave the device. Default: every column.
     Indices past the last design are clipped to it (padding of the last chunk, so that every
     chunk has one shape and one compilation); the caller drops those rows.
     """
@@ -335,6 +340,8 @@ def chunk_function(space: DesignSpace, case: Case, padded: int,
         return space.params(idx, table if table.shape[0] else None)
 
     def flat(cols: dict[str, jax.Array], order: list[str]) -> tuple[jax.Array, ...]:
+        if select is not None:
+            cols = select(cols)
         order[:] = list(cols)
         # plant-independent diagnostics (model-free ctrb) come out unbatched
         return tuple(jnp.broadcast_to(v, (padded,)) for v in cols.values())
@@ -363,7 +370,8 @@ def chunk_function(space: DesignSpace, case: Case, padded: int,
         else:
             cols = merge_level(case.level, cols, host_level(space, case, params, d))
             cols = dict(zip(list(cols), flat(cols, names), strict=True))
-        return {**{k: params[k] for k in space.columns}, **cols}
+        out = {**{k: params[k] for k in space.columns}, **cols}
+        return out if select is None else select(out)
 
     def lower(start: jax.Array, table: jax.Array) -> Any:
         p = jax.eval_shape(gen, start, table)
@@ -374,6 +382,7 @@ def chunk_function(space: DesignSpace, case: Case, padded: int,
 
     named.lower = lower  # for the dry run's memory analysis (evaluation or host-level program)
     named.names = names
+    named.parts = (gen, des, ev)  # the three programs, for benchmarks/bench_sweep.py --parts
     return named
 
 

@@ -22,9 +22,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from uavland_jax.sweep import distributed, storage
+from uavland_jax.sweep import distributed, storage, summary
 from uavland_jax.sweep.config import ConfigError, Fixed, SweepConfig
-from uavland_jax.sweep.evaluate import STATUS, Case, cases, chunk_function, resolve_level
+from uavland_jax.sweep.evaluate import LEVELS, STATUS, Case, cases, chunk_function, resolve_level
 from uavland_jax.sweep.sampling import DesignSpace
 
 # Test hook: seconds to sleep after each chunk, so that a test can kill a sweep mid-run.
@@ -65,21 +65,48 @@ def plan(config: SweepConfig, space: DesignSpace | None = None) -> dict[str, Any
     if not config.run.store_constants:
         out["constants"] = dict(space.constants)
         out["parameters"] = list(space.columns)
+    if not config.summary.empty():
+        best = config.summary.best
+        out["summary"] = {"maps": [m.to_json() for m in summary.resolve(config)],
+                          "best": best.model_dump() if best is not None else None}
+    out["folders"] = (([storage.CHUNKS] if config.run.rows else [])
+                      + ([summary.SUMMARY] if config.summary.maps else [])
+                      + ([summary.BEST] if config.summary.best is not None else []))
     return out
 
 
 _FUNCTIONS: dict[tuple, Callable] = {}
+_REDUCERS: dict[tuple, Callable] = {}  # the summary programs, memoised as the chunk functions
 
 
 def _chunk_function(space: DesignSpace, case: Case, padded: int, sharding: Any) -> Callable:
-    """`chunk_function`, memoised per (config hash, case, shape, sharding): a dry run followed by
-    a run, or a resume in the same process, compiles once."""
+    """`chunk_function` with the columns the sweep keeps (`selection`), memoised per (config
+    hash, case, shape, sharding): a dry run followed by a run, or a resume in the same process,
+    compiles once."""
     key = (space.config.hash(), case, padded, sharding)
     if key not in _FUNCTIONS:
         if len(_FUNCTIONS) >= 64:
             _FUNCTIONS.pop(next(iter(_FUNCTIONS)))
-        _FUNCTIONS[key] = chunk_function(space, case, padded, sharding)
+        _FUNCTIONS[key] = chunk_function(space, case, padded, sharding, selection(space))
     return _FUNCTIONS[key]
+
+
+def _is_stored(space: DesignSpace, name: str) -> bool:
+    """Whether a row column is stored: `[run] columns` (ok, status and the parameters always),
+    less the constant parameters where `store_constants` is false."""
+    keep = space.config.run.columns
+    if not space.config.run.store_constants and name in space.constants:
+        return False
+    return (keep is None or name in ("ok", "status") or name in space.columns
+            or any(fnmatch.fnmatchcase(name, p) for p in keep))
+
+
+def selection(space: DesignSpace) -> Callable[[dict[str, jax.Array]], dict[str, jax.Array]]:
+    """The columns a chunk's programs return (`chunk_function`'s `select`): the stored ones and
+    those the `[summary]` reads. XLA drops the computation of the others (e.g. the 12 gains
+    and the achieved polynomial when only verdicts are stored)."""
+    extra = summary.needed(space.config)
+    return lambda cols: {k: v for k, v in cols.items() if k in extra or _is_stored(space, k)}
 
 
 class _Compiled:
@@ -88,6 +115,7 @@ class _Compiled:
     def __init__(self, space: DesignSpace, config: SweepConfig, chunk: int, devices: list[Any] | None = None):
         for level in config.levels:
             resolve_level(level)  # missing level modules are a config error, before any work
+        self.chunk = chunk
         self.mesh = distributed.local_mesh(devices)
         self.n_devices = self.mesh.devices.size
         self.padded = distributed.padded_size(chunk, self.n_devices)
@@ -96,20 +124,51 @@ class _Compiled:
         self.fns = {c: _chunk_function(space, c, self.padded, sharding) for c in self.cases}
         replicated = jax.sharding.NamedSharding(self.mesh, jax.sharding.PartitionSpec())
         self.table = jax.device_put(jnp.asarray(space.table, dtype=jnp.float64), replicated)
+        self.space = space
+        self.reducers: dict[Case, Callable] = {}
+        if not config.summary.empty():
+            for c in self.cases:
+                key = (config.hash(), c, self.padded, chunk, sharding)
+                if key not in _REDUCERS:
+                    if all(LEVELS[lv].fused for lv in config.levels):
+                        # result names are known once traced (no compilation): a bad name fails here
+                        summary.check_columns(config, set(jax.eval_shape(self.fns[c], jnp.int64(0), self.table)))
+                    if len(_REDUCERS) >= 64:
+                        _REDUCERS.pop(next(iter(_REDUCERS)))
+                    _REDUCERS[key] = self._reducer()
+                self.reducers[c] = _REDUCERS[key]
 
     def __call__(self, case: Case, start: int) -> dict[str, jax.Array]:
         return self.fns[case](jnp.int64(start), self.table)
 
+    def _reducer(self) -> Callable:
+        space, padded, chunk = self.space, self.padded, self.chunk
+        maps, best = summary.resolve(space.config), space.config.summary.best
+
+        @jax.jit
+        def reduce(cols: dict[str, jax.Array], start: jax.Array) -> dict[str, jax.Array]:
+            # not padding: the rows past the chunk (sharded chunks are padded to the devices) or
+            # past the last design (the last chunk)
+            row = jnp.arange(padded, dtype=jnp.int64)
+            valid = (row < chunk) & (start + row < space.size)
+            out = summary.reduce_maps(maps, cols, valid)
+            if best is not None:
+                out.update(summary.reduce_best(best.by, best.k, best.order, cols, valid,
+                                               lambda c: _stored(space, c)))
+            return out
+
+        return reduce
+
+    def summarize(self, case: Case, out: dict[str, jax.Array], start: int) -> dict[str, jax.Array]:
+        """The chunk's partial maps and best rows on the device (`summary.reduce_maps`/`_best`)."""
+        summary.check_columns(self.space.config, set(out))  # levels run from the host (MJX) add columns late
+        return self.reducers[case](out, jnp.int64(start))
+
 
 def _stored(space: DesignSpace, out: dict[str, jax.Array]) -> dict[str, jax.Array]:
-    """The outputs of one case that its chunk file stores: `[run] columns` (ok, status and the
-    parameters always), less the constant parameters where `store_constants` is false, with the
-    float64 columns that `[run] float32` names cast to float32."""
-    keep = space.config.run.columns
-    skip = set() if space.config.run.store_constants else set(space.constants)
-    stored = {k: v for k, v in out.items() if k not in skip and (
-              keep is None or k in ("ok", "status") or k in space.columns
-              or any(fnmatch.fnmatchcase(k, p) for p in keep))}
+    """The outputs of one case that its chunk file stores (`_is_stored`), with the float64
+    columns that `[run] float32` names cast to float32."""
+    stored = {k: v for k, v in out.items() if _is_stored(space, k)}
     single = space.config.run.float32 or []  # `[run] float32`: cast on the device, before the copy
     return {k: v.astype(jnp.float32) if v.dtype == jnp.float64 and any(fnmatch.fnmatchcase(k, p) for p in single)
             else v for k, v in stored.items()}
@@ -168,10 +227,17 @@ def to_host(columns: dict[str, jax.Array], mode: str | None = None) -> dict[str,
 def _columns(space: DesignSpace, case: Case, out: dict[str, jax.Array], start: int,
              n: int) -> dict[str, np.ndarray]:
     """Host columns of one case of one chunk, padding dropped, in output order."""
-    selected = _stored(space, out)
-    host = {k: v[:n] for k, v in to_host(selected).items()}
+    host = {k: v[:n] for k, v in to_host(_stored(space, out)).items()}
+    return row_columns(space, host, np.arange(start, start + n, dtype=np.int64))
+
+
+def row_columns(space: DesignSpace, host: dict[str, np.ndarray], design: np.ndarray) -> dict[str, np.ndarray]:
+    """Stored host columns of some designs of one case in row order: design, the case columns
+    (filled in by `host_table`), ok, status, the parameters, the results."""
+    host = dict(host)
+    n = len(design)
     cols: dict[str, np.ndarray] = {
-        "design": np.arange(start, start + n, dtype=np.int64),
+        "design": design,
         "controller": np.zeros(n, np.int8),
         "model": np.zeros(n, np.int8),
         "level": np.zeros(n, np.int8),
@@ -179,10 +245,28 @@ def _columns(space: DesignSpace, case: Case, out: dict[str, jax.Array], start: i
         "status": host.pop("status"),
     }
     for name in space.columns:
-        if name in selected:
+        if name in host:
             cols[name] = host.pop(name)
     cols.update(host)
     return cols
+
+
+def summary_tables(space: DesignSpace, sums: dict[Case, dict[str, jax.Array]], start: int,
+                   n: int) -> tuple[Any, Any]:
+    """A chunk's partial maps (`summary.map_table`, every case) and best rows (`host_table`) as
+    arrow tables, from the device reductions (`_Compiled.summarize`); None where not configured."""
+    import pyarrow as pa
+
+    host = dict(zip(sums, jax.device_get(list(sums.values())), strict=True))  # Case keys do not sort
+    maps = summary.resolve(space.config)
+    map_table = pa.concat_tables([summary.map_table(maps, h, c) for c, h in host.items()]) if maps else None
+    best = None
+    if space.config.summary.best is not None:
+        best = host_table({c: row_columns(space, {k[4:]: v[h["best.found"]] for k, v in h.items()
+                                                  if k.startswith("row.")},
+                                          (start + h["best.index"][h["best.found"]]).astype(np.int64))
+                           for c, h in host.items()})
+    return map_table, best
 
 
 def chunk_table(space: DesignSpace, compiled: _Compiled, outs: dict[Case, dict], start: int, n: int):
@@ -304,10 +388,18 @@ def run(config: SweepConfig, out: str | Path, resume: bool = False, devices: lis
         progress = Progress(sum(n_of(c) for c in mine), sum(n_of(c) for c in mine if c in done), log, tty)
         lock = threading.Lock()
 
-        def write(c: int, outs: dict[Case, dict]) -> None:
+        def write(c: int, outs: dict[Case, dict], sums: dict[Case, dict]) -> None:
             n = n_of(c)
-            table = chunk_table(space, compiled, outs, c * chunk, n)
-            storage.write_table(out / storage.CHUNKS / storage.part_name(c), table, config.run.compression)
+            name = storage.part_name(c)
+            if sums:  # the summaries first: a chunk counts as done once its row file exists too
+                maps, best = summary_tables(space, sums, c * chunk, n)
+                if maps is not None:
+                    storage.write_table(out / summary.SUMMARY / name, maps, config.run.compression)
+                if best is not None:
+                    storage.write_table(out / summary.BEST / name, best, config.run.compression)
+            if config.run.rows:
+                table = chunk_table(space, compiled, outs, c * chunk, n)
+                storage.write_table(out / storage.CHUNKS / name, table, config.run.compression)
             with lock:
                 progress.update(n)
             if throttle:
@@ -317,7 +409,11 @@ def run(config: SweepConfig, out: str | Path, resume: bool = False, devices: lis
         with ThreadPoolExecutor(max_workers=writers, thread_name_prefix="uavland-writer") as pool:
             for c in todo:
                 outs = {case: compiled(case, c * chunk) for case in compiled.cases}
-                pending.append(pool.submit(write, c, outs))
+                sums = {case: compiled.summarize(case, o, c * chunk) for case, o in outs.items()
+                        if case in compiled.reducers}
+                if not config.run.rows:
+                    outs = {}  # nothing per design leaves the device
+                pending.append(pool.submit(write, c, outs, sums))
                 while len(pending) >= _IN_FLIGHT * writers:
                     pending.pop(0).result()
                 computed += 1
@@ -362,7 +458,16 @@ def dry_run(config: SweepConfig, devices: list[Any] | None = None, time_it: bool
         if space.radix else "  digits: none (a single design)",
         f"  chunks: {p['chunks']} of {p['chunk_size']} designs; processes: {count} "
         f"(this one: {n_mine} chunks)",
+        f"  writes: {', '.join(f + '/' for f in p['folders'])}"
+        + ("" if config.run.rows else " (run.rows = false: no rows, only the summary)"),
     ]
+    for m in summary.resolve(config):
+        axes = " x ".join(f"{a.name}[{a.bins}{', log' if a.log else ''}]" for a in m.axes) or "(no axes)"
+        lines.append(f"  map {m.name!r}: {axes} = {m.cells} cells; ok{''.join(', ' + v for v in m.values)}"
+                     f" (where {m.where})")
+    if config.summary.best is not None:
+        b = config.summary.best
+        lines.append(f"  best: {b.k} designs per case by {b.order} {b.by}")
     import pandas as pd
 
     head = min(5, space.size)
@@ -407,4 +512,5 @@ def dry_run(config: SweepConfig, devices: list[Any] | None = None, time_it: bool
     return "\n".join(lines)
 
 
-__all__ = ["Progress", "chunk_table", "dry_run", "copy_mode", "host_table", "plan", "run", "to_host"]
+__all__ = ["Progress", "chunk_table", "dry_run", "copy_mode", "host_table", "plan", "row_columns", "run",
+           "selection", "summary_tables", "to_host"]

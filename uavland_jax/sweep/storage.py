@@ -7,10 +7,14 @@ Layout::
       chunks/part-000000.parquet
       chunks/part-000001.parquet
       ...
+      summary/part-000000.parquet  with a `[summary]`: the chunk's partial maps
+      best/part-000000.parquet     with `[summary.best]`: the chunk's best rows
+                                   (`run.rows = false`: no chunks/ folder)
 
 A chunk file is written to a temporary name in the same folder, fsynced, renamed to its final
 name (atomic on POSIX) and the folder fsynced: a killed sweep leaves only whole chunk files, and
-`--resume` recomputes exactly the missing ones. The manifest is replaced the same way. Rows of a
+`--resume` recomputes exactly the missing ones (a chunk is done when its file exists in every
+folder of the plan's `folders`). The manifest is replaced the same way. Rows of a
 chunk file are the chunk's designs for every case (controller x model x level), in that order.
 """
 
@@ -117,17 +121,32 @@ def read_manifest(out: Path) -> dict[str, Any] | None:
         ) from None
 
 
+def folders(out: Path) -> list[str]:
+    """The per-chunk folders of a results folder (its plan's `folders`; older sweeps: chunks/)."""
+    manifest = read_manifest(Path(out))
+    return list((manifest or {}).get("plan", {}).get("folders", [CHUNKS]))
+
+
 def done_chunks(out: Path) -> set[int]:
-    """Chunk numbers whose file is complete (present under its final name)."""
-    folder = Path(out) / CHUNKS
-    if not folder.exists():
-        return set()
-    return {int(m.group(1)) for p in folder.iterdir() if (m := _PART.match(p.name))}
+    """Chunk numbers whose files are complete (present under their final names in every folder)."""
+    done: set[int] | None = None
+    for name in folders(out):
+        folder = Path(out) / name
+        here = ({int(m.group(1)) for p in folder.iterdir() if (m := _PART.match(p.name))}
+                if folder.exists() else set())
+        done = here if done is None else done & here
+    return done or set()
 
 
 def clean_temporaries(out: Path) -> int:
     """Remove partial chunk files of this host's killed runs; returns how many were removed."""
-    folder = Path(out) / CHUNKS
+    n = 0
+    for name in folders(out):
+        n += _clean(Path(out) / name)
+    return n
+
+
+def _clean(folder: Path) -> int:
     if not folder.exists():
         return 0
     n = 0
@@ -177,7 +196,8 @@ def prepare(out: Path, config: SweepConfig, plan: dict[str, Any], devices: dict[
                 f"({sorted(p.name for p in out.iterdir())[:5]}); refusing to write there"
             )
         out.mkdir(parents=True, exist_ok=True)
-        (out / CHUNKS).mkdir(exist_ok=True)
+        for name in plan.get("folders", [CHUNKS]):
+            (out / name).mkdir(exist_ok=True)
         manifest = new_manifest(config, plan, devices)
         write_manifest(out, manifest)
         return manifest, set()
@@ -195,7 +215,8 @@ def prepare(out: Path, config: SweepConfig, plan: dict[str, Any], devices: dict[
             f"--out {out}: already holds {state} results of this sweep; expected --resume to finish "
             f"missing chunks, or a new --out (results are never overwritten)"
         )
-    (out / CHUNKS).mkdir(exist_ok=True)
+    for name in plan.get("folders", [CHUNKS]):
+        (out / name).mkdir(exist_ok=True)
     return manifest, done_chunks(out)
 
 
@@ -260,6 +281,9 @@ def load(path: str | Path, allow_incomplete: bool = False):
     manifest = read_manifest(path)
     if manifest is None:
         raise ValueError(f"{path}: expected a sweep results folder with {MANIFEST}, found none")
+    if CHUNKS not in manifest["plan"].get("folders", [CHUNKS]):
+        raise ValueError(f"{path}: this sweep stored no rows (run.rows = false); its maps and best "
+                         f"designs are read by uavland_jax.sweep.load_summary")
     done = done_chunks(path)
     n = manifest["plan"]["chunks"]
     if len(done) < n and not allow_incomplete:
@@ -305,6 +329,7 @@ __all__ = [
     "dictionary_columns",
     "done_chunks",
     "finish",
+    "folders",
     "load",
     "part_name",
     "prepare",

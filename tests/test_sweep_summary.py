@@ -1,0 +1,196 @@
+"""On-device sweep summaries (`[summary]`): the maps and best designs equal the same reductions
+made with numpy/pandas on the stored rows; chunking and padding do not change them; `run.rows =
+false` writes no rows and the same summary; resume recomputes only missing chunks; bad column
+names fail before any work."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from uavland_jax.sweep import ConfigError, load, parse, run
+from uavland_jax.sweep.evaluate import STATUS
+from uavland_jax.sweep.storage import CHUNKS, done_chunks
+from uavland_jax.sweep.summary import BEST, SUMMARY, load_summary
+
+# model_free and coupled (fast to compile); random l, m and k_theta factor (some designs fail
+# criterion (12) or their design), a grid axis, a derived axis with a range, a status axis.
+BASE = {
+    "name": "summary",
+    "seed": 3,
+    "controllers": ["model_free", "coupled"],
+    "sampling": {"n": 300, "method": "sobol"},
+    "plant": {"l": {"uniform": [0.01, 0.3]}, "m": {"log_uniform": [0.2, 2.0]}, "k_theta": "f * m * g * l",
+              "J_yy": {"values": [0.004, 0.008, 0.016]}},
+    "params": {"f": {"uniform": [0.5, 3.0]}},
+    "summary": {
+        "maps": [
+            {"name": "region", "axes": ["l", "m"], "bins": {"l": 4, "m": 3}, "values": ["alpha", "w0_y"]},
+            {"name": "grid", "axes": ["J_yy", "k_theta"], "range": {"k_theta": [0.0, 8.0]}, "bins": {"k_theta": 5},
+             "values": ["alpha"], "where": "ok"},
+            {"name": "status", "axes": ["status"]},
+            {"name": "total", "values": ["pole_error_y"]},
+        ],
+        "best": {"by": "alpha_y", "k": 5, "order": "max"},
+    },
+}
+
+
+def config(chunk_size: int, rows: bool = True, **kw):
+    return parse({**BASE, **kw, "run": {"chunk_size": chunk_size, "rows": rows,
+                                        "columns": ["alpha*", "w0_y", "pole_error_y"]}})
+
+
+def quiet(_line: str) -> None:
+    pass
+
+
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory):
+    """The sweep in chunks of 256 (900 designs: 4 chunks, the last padded), rows and summary."""
+    out = tmp_path_factory.mktemp("sum") / "res"
+    run(config(256), out, log=quiet, tty=False)
+    return out
+
+
+def cells(values: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """numpy's cell of each value (-1 outside), the last edge inside the last cell."""
+    b = np.searchsorted(edges, values, side="right") - 1
+    b[values == edges[-1]] = len(edges) - 2
+    b[(b < 0) | (b >= len(edges) - 1)] = -1
+    return b
+
+
+def oracle(rows: pd.DataFrame, definition, where_ok: bool) -> pd.DataFrame:
+    """The map of `definition` recomputed from the rows with pandas."""
+    frame = rows.copy()
+    flat = np.zeros(len(frame), np.int64)
+    inside = np.ones(len(frame), bool)
+    for axis in definition.axes:
+        if axis.name == "status":
+            x = np.asarray([STATUS.index(s) for s in frame["status"].astype(str)], float)
+        else:
+            x = frame[axis.name].to_numpy()
+        b = cells(x.astype(float), np.asarray(axis.edges))
+        inside &= b >= 0
+        flat = flat * axis.bins + np.maximum(b, 0)
+    frame["cell"] = flat
+    frame = frame[inside]
+    out = []
+    for (controller, cell), g in frame.groupby(["controller", "cell"], observed=True):
+        row = {"controller": controller, "cell": cell, "n": len(g), "ok_count": len(g), "ok_mean": g["ok"].mean()}
+        for v in definition.values:
+            x = g[v].to_numpy(float)
+            use = np.isfinite(x) & (g["ok"].to_numpy() if where_ok else True)
+            row[f"{v}_count"] = int(use.sum())
+            row[f"{v}_mean"] = x[use].mean() if use.any() else np.nan
+            row[f"{v}_min"] = x[use].min() if use.any() else np.nan
+            row[f"{v}_max"] = x[use].max() if use.any() else np.nan
+        out.append(row)
+    return pd.DataFrame(out)
+
+
+def flat_cell(frame: pd.DataFrame, definition) -> np.ndarray:
+    c = np.zeros(len(frame), np.int64)
+    for axis in definition.axes:
+        c = c * axis.bins + frame[f"{axis.name}_bin"].to_numpy()
+    return c
+
+
+@pytest.mark.parametrize("name", ["region", "grid", "status", "total"])
+def test_maps_equal_the_rows_reduced_with_pandas(swept, name):
+    rows = load(swept)
+    s = load_summary(swept)
+    definition = s.definitions[name]
+    got = s.maps[name].assign(cell=lambda f: flat_cell(f, definition))
+    want = oracle(rows, definition, definition.where == "ok")
+    assert len(want) > 1 or name == "total"
+    key = ["controller", "cell"]
+    got = got.assign(controller=got["controller"].astype(str)).sort_values(key).reset_index(drop=True)
+    want = want.assign(controller=want["controller"].astype(str)).sort_values(key).reset_index(drop=True)
+    assert len(got) == len(want)
+    for col in want.columns:
+        a, b = got[col].to_numpy(), want[col].to_numpy()
+        if col == "controller":
+            np.testing.assert_array_equal(a, b)
+        else:
+            np.testing.assert_allclose(a.astype(float), b.astype(float), rtol=1e-12, atol=1e-14, err_msg=col)
+    assert got["n"].sum() == (len(rows) if name != "grid" else got["n"].sum())
+
+
+def test_map_axes_and_totals(swept):
+    s = load_summary(swept)
+    rows = load(swept)
+    total = s.maps["total"]
+    assert sorted(total["controller"].astype(str)) == ["coupled", "model_free"]
+    assert (total["n"] == 900).all()
+    assert 0 < rows["ok"].mean() < 1  # the sweep has failures, so the maps' ok fractions are tested
+    grid = s.maps["grid"]
+    assert sorted(grid["J_yy"].unique()) == pytest.approx([0.004, 0.008, 0.016])  # a cell per grid point
+    assert (grid["k_theta_lo"] < grid["k_theta_hi"]).all()
+    region = s.maps["region"]
+    assert ((region["l_lo"] <= region["l"]) & (region["l"] <= region["l_hi"])).all()
+    np.testing.assert_allclose(region["m"], np.sqrt(region["m_lo"] * region["m_hi"]))  # log axis: geometric centers
+    status = s.maps["status"]
+    counts = rows.groupby(["controller", "status"], observed=True).size()
+    for _, r in status.iterrows():
+        assert counts[(r["controller"], r["status"])] == r["n"]
+
+
+def test_best_equals_the_top_rows(swept):
+    rows = load(swept)
+    best = load_summary(swept).best
+    for controller, g in rows[rows["ok"]].groupby("controller", observed=True):
+        want = g.sort_values(["alpha_y", "design"], ascending=[False, True], kind="stable").head(5)
+        got = best[best["controller"] == controller]
+        np.testing.assert_array_equal(got["design"].to_numpy(), want["design"].to_numpy())
+        assert list(got.columns) == list(rows.columns)
+        pd.testing.assert_frame_equal(got.reset_index(drop=True), want.reset_index(drop=True), check_categorical=False)
+
+
+def test_chunking_and_rows_off_give_the_same_summary(swept, tmp_path):
+    out = tmp_path / "one"
+    run(config(4096, rows=False), out, log=quiet, tty=False)
+    assert not (out / CHUNKS).exists()
+    assert sorted(p.name for p in (out / SUMMARY).iterdir()) == ["part-000000.parquet"]
+    with pytest.raises(ValueError, match="load_summary"):
+        load(out)
+    a, b = load_summary(swept), load_summary(out)
+    for name in a.maps:
+        pd.testing.assert_frame_equal(a.maps[name], b.maps[name], rtol=1e-12, check_dtype=False)
+    pd.testing.assert_frame_equal(a.best, b.best, rtol=1e-12)
+
+
+def test_resume_recomputes_only_missing_summary_chunks(swept, tmp_path):
+    out = tmp_path / "resumed"
+    cfg = config(256, rows=False)
+    run(cfg, out, log=quiet, tty=False)
+    first = load_summary(out)
+    (out / SUMMARY / "part-000002.parquet").unlink()
+    (out / BEST / "part-000001.parquet").unlink()
+    assert done_chunks(out) == {0, 3}
+    with pytest.raises(ValueError, match="incomplete"):
+        load_summary(out)
+    lines = []
+    manifest = run(cfg, out, resume=True, log=lines.append, tty=False)
+    assert manifest["complete"]
+    assert any("2 done, 2 to compute" in line for line in lines)
+    again = load_summary(out)
+    for name in first.maps:
+        pd.testing.assert_frame_equal(first.maps[name], again.maps[name])
+    pd.testing.assert_frame_equal(first.best, again.best)
+
+
+@pytest.mark.parametrize("summary, message", [
+    ({"maps": [{"name": "a", "values": ["alpha_q"]}]}, "summary.maps[0].values: expected result or parameter columns"),
+    ({"maps": [{"name": "a", "axes": ["w0_q"], "range": {"w0_q": [0.0, 1.0]}}]}, "summary.maps[0].axes"),
+    ({"best": {"by": "K_q_11"}}, "summary.best.by: expected a result or parameter column"),
+])
+def test_unknown_summary_column_fails_before_writing(tmp_path, summary, message):
+    out = tmp_path / "bad"
+    with pytest.raises(ConfigError) as info:
+        run(config(256, summary=summary), out, log=quiet, tty=False)
+    assert message in str(info.value)
+    assert "found" in str(info.value)
+    assert not any((out / SUMMARY).glob("*.parquet"))

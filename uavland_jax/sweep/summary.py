@@ -1,0 +1,383 @@
+"""On-device summaries of a sweep: binned maps and the best designs, chunk by chunk.
+
+A row per design costs ~100-200 bytes copied out of the device and written; at 1e8 designs/s
+that is 10-20 GB/s, several times what a GPU host's copy (1.6-2.0 GB/s) or disk (~1 GB/s) takes
+(reports/benchmarks.md). A summary is reduced on the device instead, and what leaves it per chunk
+is the size of the maps, not of the chunk:
+
+    [[summary.maps]]
+    name = "region"
+    axes = ["l", "factor"]            # swept parameters or result columns, 0 to 3
+    bins = 40                         # or per axis: { l = 40, factor = 20 }
+    range = { factor = [1.1, 5.0] }   # default: the sampler's range (uniform, log_uniform), or
+                                      # one cell per grid point (values, linspace, logspace)
+    log = { l = false }               # default: true for log_uniform and logspace
+    values = ["alpha", "w0_y"]        # aggregated per cell besides `ok`
+    where = "all"                     # or "ok": aggregate the values of the ok designs only
+
+    [summary.best]
+    by = "alpha"                      # a result or parameter column
+    k = 100
+    order = "max"                     # or "min"
+
+An axis named `status` has one cell per status code (`evaluate.STATUS`), whatever `bins` says.
+Per cell and per value v of ["ok", *values] a map holds n (designs in the cell), and count, sum,
+min and max of v over the designs whose v is finite (and, with `where = "ok"`, that are ok; `ok`
+itself always counts every design). Designs outside an axis range fall in no cell. Each chunk
+writes its partial maps (`summary/part-*.parquet`, non-empty cells only) and its k best rows per
+case (`best/part-*.parquet`); `load_summary` merges them, so `--resume` works as for rows.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from uavland_jax.sweep.config import (
+    ConfigError,
+    Fixed,
+    Linspace,
+    Logspace,
+    LogUniform,
+    MapSpec,
+    SweepConfig,
+    Uniform,
+    Values,
+)
+
+SUMMARY = "summary"
+BEST = "best"
+DEFAULT_BINS = 32
+
+
+@dataclasses.dataclass(frozen=True)
+class Axis:
+    """One axis of a map: `bins` cells between `edges` (len bins + 1, increasing)."""
+
+    name: str
+    edges: tuple[float, ...]
+    log: bool
+    categorical: bool = False
+    points: tuple[float, ...] | None = None  # a grid axis: its values, one per cell
+
+    @property
+    def bins(self) -> int:
+        return len(self.edges) - 1
+
+    def centers(self) -> np.ndarray:
+        e = np.asarray(self.edges)
+        if self.categorical:
+            return e[:-1]
+        if self.points is not None:
+            return np.asarray(self.points)
+        return np.sqrt(e[:-1] * e[1:]) if self.log else 0.5 * (e[:-1] + e[1:])
+
+
+def _midpoints(points: np.ndarray, log: bool) -> np.ndarray:
+    """Edges around sorted grid points: midway between neighbours, half a step beyond the ends."""
+    p = np.log(points) if log else points
+    if len(p) == 1:
+        half = 0.5 * abs(p[0]) if p[0] != 0 else 0.5
+        e = np.array([p[0] - half, p[0] + half])
+    else:
+        mid = 0.5 * (p[1:] + p[:-1])
+        e = np.concatenate([[p[0] - (mid[0] - p[0])], mid, [p[-1] + (p[-1] - mid[-1])]])
+    return np.exp(e) if log else e
+
+
+def resolve_axis(config: SweepConfig, m: MapSpec, name: str, key: str) -> Axis:
+    """An axis's edges from the map spec and the parameter's sampler (ConfigError if unknowable)."""
+    from uavland_jax.sweep.evaluate import STATUS
+
+    if name == "status":
+        return Axis(name, tuple(float(i) for i in range(len(STATUS) + 1)), False, categorical=True)
+    spec = config.tables().get(name)
+    bins = m.bins.get(name, DEFAULT_BINS) if isinstance(m.bins, dict) else m.bins
+    log = m.log.get(name)
+    if name in m.range:
+        lo, hi = m.range[name]
+        log = bool(log)
+    elif isinstance(spec, Uniform | LogUniform):
+        lo, hi = spec.bounds
+        log = isinstance(spec, LogUniform) if log is None else log
+    elif isinstance(spec, Values | Linspace | Logspace):
+        points = np.unique(np.asarray(spec.points(), dtype=np.float64))
+        log = isinstance(spec, Logspace) if log is None else log
+        if log and points[0] <= 0:
+            raise ConfigError(f"{key}.log.{name}: expected positive grid values for a log axis, found {points[0]:g}")
+        if isinstance(m.bins, int) or name not in m.bins:  # no bins given for this axis: one cell per point
+            return Axis(name, tuple(float(e) for e in _midpoints(points, log)), log,
+                        points=tuple(float(p) for p in points))
+        lo, hi = float(points[0]), float(points[-1])
+    elif isinstance(spec, Fixed):
+        raise ConfigError(f"{key}.axes: expected swept parameters or result columns, found {name!r}, which is fixed")
+    else:
+        raise ConfigError(
+            f"{key}.range.{name}: expected [lo, hi] for the axis {name!r} (a derived parameter or a "
+            f"result column has no range of its own), found none"
+        )
+    if log and lo <= 0:
+        raise ConfigError(f"{key}.range.{name}: expected lo > 0 for a log axis, found [{lo:g}, {hi:g}]")
+    edges = np.geomspace(lo, hi, bins + 1) if log else np.linspace(lo, hi, bins + 1)
+    return Axis(name, tuple(float(e) for e in edges), bool(log))
+
+
+@dataclasses.dataclass(frozen=True)
+class Map:
+    """A resolved map: its axes, the values it aggregates and its filter."""
+
+    name: str
+    axes: tuple[Axis, ...]
+    values: tuple[str, ...]
+    where: str
+
+    @property
+    def cells(self) -> int:
+        return int(np.prod([a.bins for a in self.axes], dtype=np.int64))
+
+    def to_json(self) -> dict[str, Any]:
+        return {"name": self.name, "values": list(self.values), "where": self.where,
+                "axes": [{"name": a.name, "edges": list(a.edges), "log": a.log, "categorical": a.categorical,
+                          "points": None if a.points is None else list(a.points)} for a in self.axes]}
+
+    @staticmethod
+    def from_json(d: dict[str, Any]) -> Map:
+        return Map(d["name"], tuple(Axis(a["name"], tuple(a["edges"]), a["log"], a["categorical"],
+                                         None if a.get("points") is None else tuple(a["points"]))
+                                    for a in d["axes"]),
+                   tuple(d["values"]), d["where"])
+
+
+def resolve(config: SweepConfig) -> list[Map]:
+    """The config's maps with their edges (what the manifest's plan records)."""
+    return [Map(m.name, tuple(resolve_axis(config, m, a, f"summary.maps[{i}]") for a in m.axes),
+                tuple(v for v in m.values if v != "ok"), m.where)
+            for i, m in enumerate(config.summary.maps)]
+
+
+def needed(config: SweepConfig) -> set[str]:
+    """Result and parameter columns the summary reads (kept on the device next to the stored ones)."""
+    out = {"ok", "status"}
+    for m in config.summary.maps:
+        out |= set(m.axes) | set(m.values)
+    if config.summary.best is not None:
+        out.add(config.summary.best.by)
+    return out
+
+
+def check_columns(config: SweepConfig, available: set[str]) -> None:
+    """ConfigError naming the first summary column the sweep does not produce."""
+    for i, m in enumerate(config.summary.maps):
+        for table in ("axes", "values"):
+            for name in getattr(m, table):
+                if name not in available:
+                    raise ConfigError(f"summary.maps[{i}].{table}: expected result or parameter columns of this "
+                                      f"sweep ({', '.join(sorted(available))}), found {name!r}")
+    best = config.summary.best
+    if best is not None and best.by not in available:
+        raise ConfigError(f"summary.best.by: expected a result or parameter column of this sweep "
+                          f"({', '.join(sorted(available))}), found {best.by!r}")
+
+
+def _cell(m: Map, cols: dict[str, jax.Array], valid: jax.Array) -> jax.Array:
+    """Flat cell index of every design, `m.cells` where it falls in no cell (or is padding)."""
+    flat = jnp.zeros(valid.shape, jnp.int32)
+    inside = valid
+    for axis in m.axes:
+        x = cols[axis.name].astype(jnp.float64)
+        edges = jnp.asarray(axis.edges)
+        b = jnp.searchsorted(edges, x, side="right").astype(jnp.int32) - 1
+        b = jnp.where(x == edges[-1], axis.bins - 1, b)  # the last edge belongs to the last cell
+        inside = inside & (b >= 0) & (b < axis.bins)
+        flat = flat * axis.bins + jnp.clip(b, 0, axis.bins - 1)
+    return jnp.where(inside, flat, m.cells)
+
+
+def reduce_maps(maps: list[Map], cols: dict[str, jax.Array], valid: jax.Array) -> dict[str, jax.Array]:
+    """The partial maps of one chunk (jittable): `{map}.n` (cells,) int64 and, per value v,
+    `{map}.{v}.count`, `.sum`, `.min`, `.max` (cells,). `valid`: (B,) False for padding rows."""
+    out: dict[str, jax.Array] = {}
+    ok = cols["ok"]
+    for m in maps:
+        cell = _cell(m, cols, valid)
+        seg = m.cells + 1  # the last segment collects designs outside every cell
+        total = lambda x, c=cell, s=seg: jax.ops.segment_sum(x, c, s)[:-1]  # noqa: E731
+        out[f"{m.name}.n"] = total(jnp.ones(cell.shape, jnp.int64))
+        for v in ("ok", *m.values):
+            x = cols[v].astype(jnp.float64)
+            use = jnp.isfinite(x) & (ok if (m.where == "ok" and v != "ok") else True)
+            out[f"{m.name}.{v}.count"] = total(use.astype(jnp.int64))
+            out[f"{m.name}.{v}.sum"] = total(jnp.where(use, x, 0.0))
+            out[f"{m.name}.{v}.min"] = jax.ops.segment_min(jnp.where(use, x, jnp.inf), cell, seg)[:-1]
+            out[f"{m.name}.{v}.max"] = jax.ops.segment_max(jnp.where(use, x, -jnp.inf), cell, seg)[:-1]
+    return out
+
+
+def reduce_best(by: str, k: int, order: str, cols: dict[str, jax.Array], valid: jax.Array,
+                stored: Callable[[dict[str, jax.Array]], dict[str, jax.Array]]) -> dict[str, jax.Array]:
+    """The k best rows of one chunk (jittable): ok, finite `by`, not padding; `best.index` the row
+    in the chunk, `best.found` whether the slot holds a design (fewer than k may qualify)."""
+    x = cols[by].astype(jnp.float64)
+    score = jnp.where(valid & cols["ok"] & jnp.isfinite(x), x if order == "max" else -x, -jnp.inf)
+    k = min(k, score.shape[0])
+    top, index = jax.lax.top_k(score, k)
+    rows = {name: v[index] for name, v in stored(cols).items()}
+    return {"best.index": index, "best.found": top > -jnp.inf, **{f"row.{n}": v for n, v in rows.items()}}
+
+
+# --- host side: tables of a chunk, merged at load ------------------------------------------
+
+def map_table(maps: list[Map], host: dict[str, np.ndarray], case: Any):
+    """A chunk's partial maps of one case as a long arrow table (non-empty cells only)."""
+    import pyarrow as pa
+
+    parts = []
+    for m in maps:
+        n = host[f"{m.name}.n"]
+        cell = np.nonzero(n)[0]
+        for v in ("ok", *m.values):
+            cols = {"controller": case.controller, "model": case.model, "level": case.level,
+                    "map": m.name, "value": v}
+            data = {k: pa.array(np.full(len(cell), s)) for k, s in cols.items()}
+            data["cell"] = pa.array(cell.astype(np.int64))
+            data["n"] = pa.array(n[cell])
+            for stat in ("count", "sum", "min", "max"):
+                data[stat] = pa.array(host[f"{m.name}.{v}.{stat}"][cell])
+            parts.append(pa.table(data))
+    schema = pa.schema([("controller", pa.string()), ("model", pa.string()), ("level", pa.string()),
+                        ("map", pa.string()), ("value", pa.string()), ("cell", pa.int64()), ("n", pa.int64()),
+                        ("count", pa.int64()), ("sum", pa.float64()), ("min", pa.float64()), ("max", pa.float64())])
+    return pa.concat_tables([t.cast(schema) for t in parts]) if parts else schema.empty_table()
+
+
+def best_columns(host: dict[str, np.ndarray], start: int) -> dict[str, np.ndarray]:
+    """The found best rows of one case's chunk as host columns, `design` first."""
+    found = host["best.found"]
+    cols = {"design": (start + host["best.index"][found]).astype(np.int64)}
+    cols.update({k[4:]: v[found] for k, v in host.items() if k.startswith("row.")})
+    return cols
+
+
+def _files(folder: Path, chunks: set[int]) -> list[Path]:
+    from uavland_jax.sweep.storage import part_name
+
+    return [folder / part_name(c) for c in sorted(chunks)]
+
+
+@dataclasses.dataclass
+class SweepSummary:
+    """`load_summary`'s result.
+
+    Attributes:
+      maps: map name -> DataFrame, one row per case and non-empty cell: the case columns, per
+        axis `{axis}_bin` (cell number), `{axis}` (cell center: geometric on a log axis, the
+        grid value on a grid axis, the status name on a status axis),
+        `{axis}_lo`, `{axis}_hi`, then `n`, and per value v: `{v}_count`, `{v}_mean`, `{v}_min`,
+        `{v}_max` (`ok_mean` is the fraction of ok designs).
+      best: the k best rows of each case (None without `[summary.best]`), best first.
+      definitions: map name -> `Map` (edges, values, filter).
+    """
+
+    maps: dict[str, Any]
+    best: Any
+    definitions: dict[str, Map]
+
+
+def merge(definitions: list[Map], tables: list[Any]) -> dict[str, Any]:
+    """Partial map tables of many chunks -> one DataFrame per map (see `SweepSummary.maps`)."""
+    import pandas as pd
+    import pyarrow as pa
+
+    from uavland_jax.sweep.evaluate import STATUS
+
+    frame = pa.concat_tables(tables).to_pandas() if tables else pd.DataFrame(
+        columns=["controller", "model", "level", "map", "value", "cell", "n", "count", "sum", "min", "max"])
+    case = ["controller", "model", "level"]
+    out = {}
+    for m in definitions:
+        part = frame[frame["map"] == m.name]
+        g = part.groupby([*case, "value", "cell"], sort=True).agg(
+            n=("n", "sum"), count=("count", "sum"), sum=("sum", "sum"), min=("min", "min"), max=("max", "max"))
+        g = g.reset_index()
+        wide = g[g["value"] == "ok"][[*case, "cell", "n"]].reset_index(drop=True)
+        for v in ("ok", *m.values):
+            gv = g[g["value"] == v].set_index([*case, "cell"])
+            key = pd.MultiIndex.from_frame(wide[[*case, "cell"]])
+            sel = gv.reindex(key)
+            wide[f"{v}_count"] = sel["count"].to_numpy()
+            with np.errstate(invalid="ignore", divide="ignore"):
+                count = sel["count"].to_numpy()
+                wide[f"{v}_mean"] = np.where(count > 0, sel["sum"].to_numpy() / count, np.nan)
+            wide[f"{v}_min"] = np.where(count > 0, sel["min"].to_numpy(), np.nan)
+            wide[f"{v}_max"] = np.where(count > 0, sel["max"].to_numpy(), np.nan)
+        cell = wide["cell"].to_numpy()
+        axis_cols = {}
+        for j, axis in enumerate(m.axes):
+            stride = int(np.prod([a.bins for a in m.axes[j + 1:]], dtype=np.int64))
+            b = (cell // stride) % axis.bins
+            edges = np.asarray(axis.edges)
+            axis_cols[f"{axis.name}_bin"] = b
+            axis_cols[axis.name] = (np.asarray(STATUS, dtype=object)[b] if axis.categorical else axis.centers()[b])
+            axis_cols[f"{axis.name}_lo"] = edges[b]
+            axis_cols[f"{axis.name}_hi"] = edges[b + 1]
+        lead = wide[case]
+        rest = wide.drop(columns=[*case, "cell"])
+        out[m.name] = pd.concat([lead, pd.DataFrame(axis_cols, index=wide.index), rest], axis=1)
+    return out
+
+
+def load_summary(path: str | Path, allow_incomplete: bool = False) -> SweepSummary:
+    """The maps and best designs of a sweep with a `[summary]`, merged over its chunks.
+
+    Raises:
+      ValueError: not a results folder, no summary in its config, or incomplete (unless
+        `allow_incomplete`).
+    """
+    import pandas as pd
+    import pyarrow.parquet as pq
+
+    from uavland_jax.sweep import storage
+
+    path = Path(path)
+    manifest = storage.read_manifest(path)
+    if manifest is None:
+        raise ValueError(f"{path}: expected a sweep results folder with {storage.MANIFEST}, found none")
+    spec = manifest["plan"].get("summary")
+    if spec is None:
+        raise ValueError(f"{path}: expected a sweep with a [summary], found none in its manifest")
+    done = storage.done_chunks(path)
+    n = manifest["plan"]["chunks"]
+    if len(done) < n and not allow_incomplete:
+        raise ValueError(f"{path}: sweep incomplete, {len(done)} of {n} chunks present; "
+                         f"run `uavland sweep --resume` or pass allow_incomplete=True")
+    definitions = [Map.from_json(d) for d in spec["maps"]]
+    maps = merge(definitions, [pq.read_table(f) for f in _files(path / SUMMARY, done)]) if definitions else {}
+    best = None
+    if spec.get("best"):
+        b = spec["best"]
+        files = _files(path / BEST, done)
+        tables = [pq.read_table(f) for f in files]
+        import pyarrow as pa
+
+        frame = (pa.concat_tables(tables, promote_options="default").unify_dictionaries().to_pandas()
+                 if tables else pd.DataFrame())
+        if not frame.empty:
+            frame = storage.with_constants(frame, manifest["plan"])
+            frame = frame.sort_values([b["by"], "design"], ascending=[b["order"] == "min", True], kind="stable")
+            keys = ["controller", "model", "level"]
+            frame = frame.groupby(keys, sort=False, observed=True).head(b["k"])
+            up = b["order"] == "min"
+            frame = frame.sort_values([*keys, b["by"], "design"], ascending=[True, True, True, up, True],
+                                      kind="stable").reset_index(drop=True)
+        best = frame
+    return SweepSummary(maps, best, {m.name: m for m in definitions})
+
+
+__all__ = ["Axis", "BEST", "Map", "SUMMARY", "SweepSummary", "check_columns", "load_summary", "merge",
+           "needed", "reduce_best", "reduce_maps", "resolve", "resolve_axis"]
