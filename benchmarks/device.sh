@@ -8,6 +8,7 @@
 #                                                   tune-rest-fast (no equal-wall-time search) io
 #                                                   ptx-split kernel-dec-split io-d2h
 #                                                   sweep-maps sweep-maps-rows sweep-mf-copy sweep-parts
+#                                                   summary-micro sweep-maps-big sweep-mf-writers
 #
 # Run from the repository root on a machine whose Python lacks mujoco / pydantic / control: the
 # wheels in .whl/ and .whl_extra/ (cp312; how to fetch them: reports/benchmarks.md) are installed
@@ -86,6 +87,13 @@ for stage in "$@"; do
               f32=; [ "$mode" = pinned-f32 ] && f32="--float32 w0_* zeta_* alpha* pole_error_* ctrb_*"
               UAVLAND_SWEEP_COPY=${mode%-f32} timeout 100 python3 benchmarks/bench_sweep.py --repeat 2 \
                 --controllers model_free --designs 16777216 --chunk-size 1048576 $f32; done; set +f ;;
+    summary-micro) timeout 100 python3 benchmarks/bench_summary.py --designs 2097152 --repeat 5 ;;
+    sweep-maps-big) JAX_COMPILATION_CACHE_DIR=/tmp/jaxcache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=0 \
+              timeout 240 python3 benchmarks/bench_sweep.py --config sweeps/million_maps.toml --backend pallas \
+              --designs 134217728 --chunk-size 4194304 --repeat 3 ;;
+    # model-free rows, 16 chunks of 2^20, the default copy (pinned on a GPU): 4, 8 and 16 writers
+    sweep-mf-writers) for w in 4 8 16; do UAVLAND_SWEEP_WRITERS=$w timeout 100 python3 benchmarks/bench_sweep.py \
+              --repeat 2 --controllers model_free --designs 16777216 --chunk-size 1048576; done ;;
     sweep-parts) timeout 200 python3 benchmarks/bench_sweep.py --repeat 3 --backend pallas --parts ;;
     io) timeout 150 python3 benchmarks/bench_io.py --rows 1048576 --columns 28 --threads 1 4 8 16 \
               --compressions none snappy --disk-MB 4096 --repeat 2 --out "$OUT/io.json" ;;

@@ -194,3 +194,62 @@ def test_unknown_summary_column_fails_before_writing(tmp_path, summary, message)
     assert message in str(info.value)
     assert "found" in str(info.value)
     assert not any((out / SUMMARY).glob("*.parquet"))
+
+
+def synthetic(n: int, seed: int = 0) -> dict[str, np.ndarray]:
+    """Columns with NaNs, ties, negative zeros and values outside the axis ranges."""
+    rng = np.random.default_rng(seed)
+    x = np.round(rng.normal(size=n), 1)  # many ties
+    x[rng.random(n) < 0.05] = np.nan
+    x[rng.random(n) < 0.02] = -0.0
+    return {"l": rng.uniform(-0.05, 0.35, n), "m": 10 ** rng.uniform(-1, 0.5, n), "ok": rng.random(n) < 0.7,
+            "status": rng.integers(0, len(STATUS), n).astype(np.int8), "alpha": x, "w0_y": rng.normal(size=n),
+            "pole_error_y": rng.exponential(size=n)}
+
+
+def test_private_copies_and_blocks_give_the_same_reduction():
+    """The GPU's settings (128 private copies per map, two-stage best) equal the plain ones and numpy."""
+    import jax.numpy as jnp
+
+    from uavland_jax.sweep.summary import reduce_best, reduce_maps, resolve
+
+    cfg = config(256)
+    maps = resolve(cfg)
+    n = 10000
+    cols = {k: jnp.asarray(v) for k, v in synthetic(n).items()}
+    valid = jnp.arange(n) < n - 37  # padding rows at the end
+    one = reduce_maps(maps[:1] + maps[2:], cols, valid, groups=1)
+    many = reduce_maps(maps[:1] + maps[2:], cols, valid, groups=128)
+    for key in one:
+        a, b = np.asarray(one[key]), np.asarray(many[key])
+        if key.endswith(("n", "count", "min", "max")):
+            np.testing.assert_array_equal(a, b, err_msg=key)
+        else:
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12, err_msg=key)
+    # numpy: the region map's alpha column
+    data = {k: np.asarray(v)[: n - 37] for k, v in cols.items()}
+    region = maps[0]
+    flat = np.zeros(n - 37, np.int64)
+    inside = np.ones(n - 37, bool)
+    for axis in region.axes:
+        b = cells(data[axis.name], np.asarray(axis.edges))
+        inside &= b >= 0
+        flat = flat * axis.bins + np.maximum(b, 0)
+    use = inside & np.isfinite(data["alpha"])
+    np.testing.assert_array_equal(np.bincount(flat[inside], minlength=region.cells), np.asarray(one["region.n"]))
+    np.testing.assert_array_equal(np.bincount(flat[use], minlength=region.cells), np.asarray(one["region.alpha.count"]))
+    for c in np.unique(flat[use])[:20]:
+        sel = data["alpha"][use & (flat == c)]
+        assert np.asarray(one["region.alpha.min"])[c] == sel.min()
+        assert np.asarray(one["region.alpha.max"])[c] == sel.max()
+    assert np.isnan(np.asarray(one["region.alpha.min"])[np.asarray(one["region.alpha.count"]) == 0]).all()
+
+    ok = data["ok"] & np.isfinite(data["alpha"])
+    for order, k in (("max", 7), ("min", 300), ("max", 4999)):  # each k cuts through a group of ties
+        got = reduce_best("alpha", k, order, cols, valid, lambda c: {"alpha": c["alpha"]})
+        index = np.asarray(got["best.index"])[np.asarray(got["best.found"])]
+        key = data["alpha"] if order == "max" else -data["alpha"]
+        cand = np.nonzero(ok)[0]
+        want = cand[np.lexsort((cand, -key[cand]))][:k]  # best first, ties to the lower index
+        assert len(set(key[want[-1:]]) & set(key[np.setdiff1d(cand, want)])) == 1  # a tie at the k-th value
+        np.testing.assert_array_equal(index, np.sort(want))

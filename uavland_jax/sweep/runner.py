@@ -183,16 +183,18 @@ COPIES = ("columns", "packed", "pinned")
 
 
 def copy_mode() -> str:
-    """How chunks go to the host (`to_host`): $UAVLAND_SWEEP_COPY, else "columns".
+    """How chunks go to the host (`to_host`): $UAVLAND_SWEEP_COPY, else "pinned" on a GPU and
+    "columns" elsewhere.
 
-    On an H100 (seventh session, `bench_sweep.py`, 28 stored columns of 2^20 designs) "packed"
-    was not faster than "columns" (8.2e6 against 8.8e6 designs/s); on the CPU the columns are in
-    host memory already, and packing is one more copy. "pinned" is not measured on a GPU yet.
+    On one H100 (eighth session, `bench_sweep.py`, evaluation and copy of a chunk together):
+    model-free, 28 stored columns of 2^20 designs: columns 9.4e6 designs/s, packed 8.6e6, pinned
+    1.32e8; decoupling, 23 columns of 2^21 designs: 1.34e7, 1.15e7 and 1.38e8. On the CPU the
+    columns are in host memory already, and the other modes are one more copy.
     """
     env = os.environ.get(_COPY_ENV, "").strip()
     if env and env not in COPIES:
         raise ConfigError(f"{_COPY_ENV}: expected one of {', '.join(COPIES)}, found {env!r}")
-    return env or "columns"
+    return env or ("pinned" if jax.default_backend() == "gpu" else "columns")
 
 
 def to_host(columns: dict[str, jax.Array], mode: str | None = None) -> dict[str, np.ndarray]:

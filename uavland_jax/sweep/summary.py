@@ -199,36 +199,95 @@ def _cell(m: Map, cols: dict[str, jax.Array], valid: jax.Array) -> jax.Array:
     return jnp.where(inside, flat, m.cells)
 
 
-def reduce_maps(maps: list[Map], cols: dict[str, jax.Array], valid: jax.Array) -> dict[str, jax.Array]:
+def default_groups() -> int:
+    """Private copies of a map the designs are spread over (`reduce_maps`): 128 on a GPU, 1
+    elsewhere. On one H100 (eighth session, `benchmarks/bench_summary.py`, the three maps of
+    sweeps/million_maps.toml over 2^21 designs) one copy ran at 3.7e8 designs/s and 128 at
+    8.5e8: the atomics of a scatter queue on a popular cell. On the CPU copies only cost."""
+    return 128 if jax.default_backend() == "gpu" else 1
+
+
+def _key(x: jax.Array) -> jax.Array:
+    """float64 -> int64 of the same order (x not NaN), so that min and max are integer scatters
+    (native atomics on a GPU, where a float64 min is a compare-and-swap loop)."""
+    i = jax.lax.bitcast_convert_type(x, jnp.int64)
+    return jnp.where(i < 0, i ^ jnp.int64(0x7FFFFFFFFFFFFFFF), i)
+
+
+def _unkey(i: jax.Array) -> jax.Array:
+    return jax.lax.bitcast_convert_type(jnp.where(i < 0, i ^ jnp.int64(0x7FFFFFFFFFFFFFFF), i), jnp.float64)
+
+
+def reduce_maps(maps: list[Map], cols: dict[str, jax.Array], valid: jax.Array,
+                groups: int | None = None) -> dict[str, jax.Array]:
     """The partial maps of one chunk (jittable): `{map}.n` (cells,) int64 and, per value v,
-    `{map}.{v}.count`, `.sum`, `.min`, `.max` (cells,). `valid`: (B,) False for padding rows."""
+    `{map}.{v}.count` (int64), `.sum`, `.min`, `.max` (float64; min and max NaN where count is 0).
+    `valid`: (B,) False for padding rows. `groups`: private copies of each map (`default_groups`).
+
+    Three scatters per map: a float64 sum of [1, use_v, use_v * v] over the values (the counts
+    are exact below 2^53 designs per cell), an integer min and an integer max (`_key`).
+    """
+    groups = default_groups() if groups is None else groups
     out: dict[str, jax.Array] = {}
+    n = valid.shape[0]
     ok = cols["ok"]
     for m in maps:
+        names = ("ok", *m.values)
+        k = len(names)
+        x = jnp.stack([cols[v].astype(jnp.float64) for v in names], axis=1)
+        use = jnp.stack([jnp.isfinite(x[:, j]) & (ok if (m.where == "ok" and v != "ok") else True)
+                         for j, v in enumerate(names)], axis=1)
         cell = _cell(m, cols, valid)
-        seg = m.cells + 1  # the last segment collects designs outside every cell
-        total = lambda x, c=cell, s=seg: jax.ops.segment_sum(x, c, s)[:-1]  # noqa: E731
-        out[f"{m.name}.n"] = total(jnp.ones(cell.shape, jnp.int64))
-        for v in ("ok", *m.values):
-            x = cols[v].astype(jnp.float64)
-            use = jnp.isfinite(x) & (ok if (m.where == "ok" and v != "ok") else True)
-            out[f"{m.name}.{v}.count"] = total(use.astype(jnp.int64))
-            out[f"{m.name}.{v}.sum"] = total(jnp.where(use, x, 0.0))
-            out[f"{m.name}.{v}.min"] = jax.ops.segment_min(jnp.where(use, x, jnp.inf), cell, seg)[:-1]
-            out[f"{m.name}.{v}.max"] = jax.ops.segment_max(jnp.where(use, x, -jnp.inf), cell, seg)[:-1]
+        g = max(1, min(groups, (1 << 24) // (m.cells * (1 + 2 * k))))  # <= 128 MiB of copies
+        if g > 1:  # design i goes to copy i mod g; designs outside every cell stay out
+            cell = jnp.where(cell == m.cells, g * m.cells, (jnp.arange(n) % g).astype(jnp.int32) * m.cells + cell)
+        seg = g * m.cells + 1  # the last segment collects designs outside every cell
+        adds = jnp.concatenate([jnp.ones((n, 1)), use.astype(jnp.float64), jnp.where(use, x, 0.0)], axis=1)
+        sums = jax.ops.segment_sum(adds, cell, seg)[:-1].reshape(g, m.cells, 1 + 2 * k).sum(0)
+        lo = jax.ops.segment_min(_key(jnp.where(use, x, jnp.inf)), cell, seg)[:-1].reshape(g, m.cells, k).min(0)
+        hi = jax.ops.segment_max(_key(jnp.where(use, x, -jnp.inf)), cell, seg)[:-1].reshape(g, m.cells, k).max(0)
+        counts = sums[:, 1:1 + k]
+        lo = jnp.where(counts > 0, _unkey(lo), jnp.nan)
+        hi = jnp.where(counts > 0, _unkey(hi), jnp.nan)
+        out[f"{m.name}.n"] = sums[:, 0].astype(jnp.int64)
+        for j, v in enumerate(names):
+            out[f"{m.name}.{v}.count"] = counts[:, j].astype(jnp.int64)
+            out[f"{m.name}.{v}.sum"] = sums[:, 1 + k + j]
+            out[f"{m.name}.{v}.min"] = lo[:, j]
+            out[f"{m.name}.{v}.max"] = hi[:, j]
     return out
+
+
+BLOCK = 4096  # `reduce_best`'s first stage
 
 
 def reduce_best(by: str, k: int, order: str, cols: dict[str, jax.Array], valid: jax.Array,
                 stored: Callable[[dict[str, jax.Array]], dict[str, jax.Array]]) -> dict[str, jax.Array]:
-    """The k best rows of one chunk (jittable): ok, finite `by`, not padding; `best.index` the row
-    in the chunk, `best.found` whether the slot holds a design (fewer than k may qualify)."""
+    """The k best rows of one chunk (jittable): ok, finite `by`, not padding; `best.index` the rows
+    in the chunk (ascending), `best.found` whether the slot holds a design (fewer than k may
+    qualify). Of designs tied at the k-th value, the lower indices are taken, so that any
+    chunking selects the same designs (`lax.top_k` alone leaves that open).
+
+    The k-th best value comes from two `top_k` stages: the best min(k, 4096) of every block of
+    4096 designs, then the best k of those (on one H100, 2^21 designs: 3.5-4.6e9 designs/s
+    against 1.8e9 for one `top_k` over the chunk, `benchmarks/bench_summary.py`).
+    """
     x = cols[by].astype(jnp.float64)
-    score = jnp.where(valid & cols["ok"] & jnp.isfinite(x), x if order == "max" else -x, -jnp.inf)
-    k = min(k, score.shape[0])
-    top, index = jax.lax.top_k(score, k)
+    score = jnp.where(valid & cols["ok"] & jnp.isfinite(x), x if order == "max" else -x, -jnp.inf) + 0.0  # no -0.0
+    n = score.shape[0]
+    k = min(k, n)
+    if n > BLOCK:
+        blocks = jnp.concatenate([score, jnp.full(((-n) % BLOCK,), -jnp.inf)]).reshape(-1, BLOCK)
+        top = jax.lax.top_k(jax.lax.top_k(blocks, min(k, BLOCK))[0].reshape(-1), k)[0]
+    else:
+        top = jax.lax.top_k(score, k)[0]
+    kth = top[-1]  # the k-th best value: the same whichever tied designs top_k picked
+    above, tied = score > kth, score == kth
+    take = above | (tied & (jnp.cumsum(tied) <= k - jnp.sum(above)))
+    index = jnp.nonzero(take, size=k, fill_value=0)[0]
+    found = (jnp.arange(k) < jnp.sum(take)) & (score[index] > -jnp.inf)
     rows = {name: v[index] for name, v in stored(cols).items()}
-    return {"best.index": index, "best.found": top > -jnp.inf, **{f"row.{n}": v for n, v in rows.items()}}
+    return {"best.index": index, "best.found": found, **{f"row.{n}": v for n, v in rows.items()}}
 
 
 # --- host side: tables of a chunk, merged at load ------------------------------------------
@@ -244,7 +303,7 @@ def map_table(maps: list[Map], host: dict[str, np.ndarray], case: Any):
         for v in ("ok", *m.values):
             cols = {"controller": case.controller, "model": case.model, "level": case.level,
                     "map": m.name, "value": v}
-            data = {k: pa.array(np.full(len(cell), s)) for k, s in cols.items()}
+            data = {k: pa.repeat(pa.scalar(s, pa.string()), len(cell)) for k, s in cols.items()}
             data["cell"] = pa.array(cell.astype(np.int64))
             data["n"] = pa.array(n[cell])
             for stat in ("count", "sum", "min", "max"):
@@ -379,5 +438,5 @@ def load_summary(path: str | Path, allow_incomplete: bool = False) -> SweepSumma
     return SweepSummary(maps, best, {m.name: m for m in definitions})
 
 
-__all__ = ["Axis", "BEST", "Map", "SUMMARY", "SweepSummary", "check_columns", "load_summary", "merge",
-           "needed", "reduce_best", "reduce_maps", "resolve", "resolve_axis"]
+__all__ = ["Axis", "BEST", "Map", "SUMMARY", "SweepSummary", "check_columns", "default_groups", "load_summary",
+           "merge", "needed", "reduce_best", "reduce_maps", "resolve", "resolve_axis"]
