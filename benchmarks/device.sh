@@ -9,6 +9,7 @@
 #                                                   ptx-split kernel-dec-split io-d2h
 #                                                   sweep-maps sweep-maps-rows sweep-mf-copy sweep-parts
 #                                                   summary-micro sweep-maps-big sweep-mf-writers
+#                                                   sweep-maps-million
 #
 # Run from the repository root on a machine whose Python lacks mujoco / pydantic / control: the
 # wheels in .whl/ and .whl_extra/ (cp312; how to fetch them: reports/benchmarks.md) are installed
@@ -87,6 +88,8 @@ for stage in "$@"; do
               f32=; [ "$mode" = pinned-f32 ] && f32="--float32 w0_* zeta_* alpha* pole_error_* ctrb_*"
               UAVLAND_SWEEP_COPY=${mode%-f32} timeout 100 python3 benchmarks/bench_sweep.py --repeat 2 \
                 --controllers model_free --designs 16777216 --chunk-size 1048576 $f32; done; set +f ;;
+    sweep-maps-million) timeout 200 python3 benchmarks/bench_sweep.py --config sweeps/million_maps.toml \
+              --backend pallas --repeat 3 ;;
     summary-micro) timeout 100 python3 benchmarks/bench_summary.py --designs 2097152 --repeat 5 ;;
     sweep-maps-big) JAX_COMPILATION_CACHE_DIR=/tmp/jaxcache JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=0 \
               timeout 240 python3 benchmarks/bench_sweep.py --config sweeps/million_maps.toml --backend pallas \
