@@ -158,7 +158,7 @@ def main() -> None:
         if compiled.reducers:
             def summarize():
                 sums = {c: compiled.summarize(c, compiled(c, 0), 0) for c in compiled.cases}
-                return jax.device_get(list(sums.values()))
+                return jax.device_get([packed for packed, _ in sums.values()])
             summarize()
             result["summary_designs_per_s"] = chunk / best(summarize)
             result["rows"] = config.run.rows

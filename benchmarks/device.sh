@@ -9,7 +9,7 @@
 #                                                   ptx-split kernel-dec-split io-d2h
 #                                                   sweep-maps sweep-maps-rows sweep-mf-copy sweep-parts
 #                                                   summary-micro sweep-maps-big sweep-mf-writers
-#                                                   sweep-maps-million
+#                                                   sweep-maps-million sweep-mf-shm
 #
 # Run from the repository root on a machine whose Python lacks mujoco / pydantic / control: the
 # wheels in .whl/ and .whl_extra/ (cp312; how to fetch them: reports/benchmarks.md) are installed
@@ -88,6 +88,12 @@ for stage in "$@"; do
               f32=; [ "$mode" = pinned-f32 ] && f32="--float32 w0_* zeta_* alpha* pole_error_* ctrb_*"
               UAVLAND_SWEEP_COPY=${mode%-f32} timeout 100 python3 benchmarks/bench_sweep.py --repeat 2 \
                 --controllers model_free --designs 16777216 --chunk-size 1048576 $f32; done; set +f ;;
+    # model-free rows into RAM (/dev/shm) instead of the disk, 4 and 8 writers, then onto the disk
+    sweep-mf-shm) df -h /dev/shm /tmp; free -g | head -2
+              for w in 4 8; do TMPDIR=/dev/shm UAVLAND_SWEEP_WRITERS=$w timeout 100 python3 benchmarks/bench_sweep.py \
+              --repeat 2 --controllers model_free --designs 16777216 --chunk-size 1048576; done
+              UAVLAND_SWEEP_WRITERS=4 timeout 100 python3 benchmarks/bench_sweep.py --repeat 2 --controllers model_free \
+              --designs 16777216 --chunk-size 1048576 ;;
     sweep-maps-million) timeout 200 python3 benchmarks/bench_sweep.py --config sweeps/million_maps.toml \
               --backend pallas --repeat 3 ;;
     summary-micro) timeout 100 python3 benchmarks/bench_summary.py --designs 2097152 --repeat 5 ;;

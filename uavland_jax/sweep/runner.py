@@ -144,6 +144,7 @@ class _Compiled:
     def _reducer(self) -> Callable:
         space, padded, chunk = self.space, self.padded, self.chunk
         maps, best = summary.resolve(space.config), space.config.summary.best
+        layout: list = []
 
         @jax.jit
         def reduce(cols: dict[str, jax.Array], start: jax.Array) -> dict[str, jax.Array]:
@@ -155,12 +156,13 @@ class _Compiled:
             if best is not None:
                 out.update(summary.reduce_best(best.by, best.k, best.order, cols, valid,
                                                lambda c: _stored(space, c)))
-            return out
+            return summary.pack(out, layout)
 
-        return reduce
+        return lambda cols, start: (reduce(cols, start), layout)
 
-    def summarize(self, case: Case, out: dict[str, jax.Array], start: int) -> dict[str, jax.Array]:
-        """The chunk's partial maps and best rows on the device (`summary.reduce_maps`/`_best`)."""
+    def summarize(self, case: Case, out: dict[str, jax.Array], start: int) -> tuple[dict[str, jax.Array], list]:
+        """The chunk's partial maps and best rows on the device (`summary.reduce_maps`/`_best`),
+        packed (`summary.pack`): (arrays, layout)."""
         summary.check_columns(self.space.config, set(out))  # levels run from the host (MJX) add columns late
         return self.reducers[case](out, jnp.int64(start))
 
@@ -253,13 +255,14 @@ def row_columns(space: DesignSpace, host: dict[str, np.ndarray], design: np.ndar
     return cols
 
 
-def summary_tables(space: DesignSpace, sums: dict[Case, dict[str, jax.Array]], start: int,
+def summary_tables(space: DesignSpace, sums: dict[Case, tuple[dict[str, jax.Array], list]], start: int,
                    n: int) -> tuple[Any, Any]:
     """A chunk's partial maps (`summary.map_table`, every case) and best rows (`host_table`) as
     arrow tables, from the device reductions (`_Compiled.summarize`); None where not configured."""
     import pyarrow as pa
 
-    host = dict(zip(sums, jax.device_get(list(sums.values())), strict=True))  # Case keys do not sort
+    got = jax.device_get([packed for packed, _ in sums.values()])  # Case keys do not sort: a list
+    host = {c: summary.unpack(h, layout) for (c, (_, layout)), h in zip(sums.items(), got, strict=True)}
     maps = summary.resolve(space.config)
     map_table = pa.concat_tables([summary.map_table(maps, h, c) for c, h in host.items()]) if maps else None
     best = None

@@ -290,6 +290,30 @@ def reduce_best(by: str, k: int, order: str, cols: dict[str, jax.Array], valid: 
     return {"best.index": index, "best.found": found, **{f"row.{n}": v for n, v in rows.items()}}
 
 
+def pack(out: dict[str, jax.Array], layout: list) -> dict[str, jax.Array]:
+    """`out`'s arrays as one flat array per dtype (jittable), so that a chunk's summary crosses to
+    the host in a few copies instead of one per statistic (~60, ~0.1 ms each on a GPU host);
+    `layout` (a list, filled when traced) is what `unpack` needs."""
+    groups: dict[str, list[str]] = {}
+    for name in sorted(out):
+        groups.setdefault(out[name].dtype.name, []).append(name)
+    layout[:] = []
+    packed = {}
+    for dtype, names in groups.items():
+        offset = 0
+        for name in names:
+            layout.append((name, dtype, offset, out[name].shape))
+            offset += int(np.prod(out[name].shape, dtype=np.int64))
+        packed[dtype] = jnp.concatenate([out[name].reshape(-1) for name in names])
+    return packed
+
+
+def unpack(host: dict[str, np.ndarray], layout: list) -> dict[str, np.ndarray]:
+    """`pack`'s arrays back by name (views of the host copies)."""
+    return {name: host[dtype][offset:offset + int(np.prod(shape, dtype=np.int64))].reshape(shape)
+            for name, dtype, offset, shape in layout}
+
+
 # --- host side: tables of a chunk, merged at load ------------------------------------------
 
 def map_table(maps: list[Map], host: dict[str, np.ndarray], case: Any):
@@ -439,4 +463,4 @@ def load_summary(path: str | Path, allow_incomplete: bool = False) -> SweepSumma
 
 
 __all__ = ["Axis", "BEST", "Map", "SUMMARY", "SweepSummary", "check_columns", "default_groups", "load_summary",
-           "merge", "needed", "reduce_best", "reduce_maps", "resolve", "resolve_axis"]
+           "merge", "needed", "pack", "reduce_best", "reduce_maps", "resolve", "resolve_axis", "unpack"]
