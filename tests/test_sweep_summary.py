@@ -253,3 +253,21 @@ def test_private_copies_and_blocks_give_the_same_reduction():
         want = cand[np.lexsort((cand, -key[cand]))][:k]  # best first, ties to the lower index
         assert len(set(key[want[-1:]]) & set(key[np.setdiff1d(cand, want)])) == 1  # a tie at the k-th value
         np.testing.assert_array_equal(index, np.sort(want))
+
+
+def test_report_of_a_summary_only_sweep(tmp_path):
+    """`uavland report` on a `run.rows = false` folder: the summary maps as figures, totals, best table."""
+    from typer.testing import CliRunner
+
+    from uavland_jax.cli import app
+
+    out = tmp_path / "res"
+    run(config(4096, rows=False), out, log=quiet, tty=False)
+    res = CliRunner().invoke(app, ["--no-compile-cache", "report", str(out), "--out", str(tmp_path / "rep")])
+    assert res.exit_code == 0, res.output
+    page = (tmp_path / "rep" / "index.html").read_text()
+    assert "Sweep summary" in page and "Best designs by alpha_y" in page and "Map total (totals)" in page
+    pngs = {p.name for p in (tmp_path / "rep").glob("*.png")}
+    assert {"summary_region_ok.png", "summary_region_alpha.png", "summary_region_w0_y.png",
+            "summary_grid_ok.png", "summary_status_n.png"} <= pngs
+    assert all((tmp_path / "rep" / p).stat().st_size > 5000 for p in pngs)

@@ -128,6 +128,7 @@ __version__ = "0.1.0"
 _LAZY = {
     "load": ("uavland_jax.sweep", "load"),
     "load_config": ("uavland_jax.sweep", "load_config"),
+    "load_summary": ("uavland_jax.sweep", "load_summary"),
     "run_sweep": ("uavland_jax.sweep", "run"),
     "dry_run": ("uavland_jax.sweep", "dry_run"),
     "SweepConfig": ("uavland_jax.sweep", "SweepConfig"),

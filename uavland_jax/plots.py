@@ -354,6 +354,60 @@ def region_map(df: pd.DataFrame, x: str, y: str, value: str = "ok", ax: Any = No
     return {"mesh": mesh, "colorbar": cb, "lines": lines, "grid": g}
 
 
+def summary_map(frame: pd.DataFrame, definition: Any, value: str = "ok", stat: str = "mean", ax: Any = None,
+                title: str | None = None, colorbar: bool = True) -> dict[str, Any]:
+    """One case of a sweep summary map (`uavland_jax.sweep.load_summary`) drawn over its cells.
+
+    Args:
+      frame: the rows of one case of `SweepSummary.maps[name]`.
+      definition: its `summary.Map` (axes with edges).
+      value, stat: the column `{value}_{stat}` drawn (`ok`/`mean`: the fraction of ok designs,
+        0 red to 1 green; else viridis); value "n": the designs per cell.
+      Two axes: a cell map; one axis: the value against it (a bar per status on a status axis).
+
+    Returns:
+      {"mesh": QuadMesh | None, "colorbar": Colorbar | None, "line": Line2D | BarContainer | None}.
+    """
+    ax = _axes(ax)
+    column = "n" if value == "n" else f"{value}_{stat}"
+    require(frame, [column], f"summary map of {column!r}")
+    axes = definition.axes
+    fraction = value == "ok" and stat == "mean"
+    name = f"fraction {label('ok')}" if fraction else "designs" if value == "n" else f"{label(value)} ({stat})"
+    out: dict[str, Any] = {"mesh": None, "colorbar": None, "line": None}
+    if len(axes) == 2:
+        ax_x, ax_y = axes
+        z = np.full((ax_y.bins, ax_x.bins), np.nan)
+        z[frame[f"{ax_y.name}_bin"].to_numpy(), frame[f"{ax_x.name}_bin"].to_numpy()] = frame[column].to_numpy(float)
+        kw = {"cmap": "RdYlGn", "vmin": 0.0, "vmax": 1.0} if fraction else {"cmap": "viridis"}
+        out["mesh"] = ax.pcolormesh(np.asarray(ax_x.edges), np.asarray(ax_y.edges), np.ma.masked_invalid(z),
+                                    shading="flat", **kw)
+        if colorbar:
+            out["colorbar"] = ax.figure.colorbar(out["mesh"], ax=ax, label=name)
+        ax.set_xlabel(label(ax_x.name))
+        ax.set_ylabel(label(ax_y.name))
+        for a, axis in ((ax_x, ax.xaxis), (ax_y, ax.yaxis)):
+            if a.log:
+                _log_axis(ax, axis)
+    elif len(axes) == 1:
+        a = axes[0]
+        order = frame.sort_values(f"{a.name}_bin")
+        if a.categorical:
+            out["line"] = ax.bar(order[a.name].astype(str), order[column].to_numpy(float))
+            ax.tick_params(axis="x", labelrotation=45, labelsize=7)
+        else:
+            out["line"] = ax.plot(order[a.name].to_numpy(float), order[column].to_numpy(float), marker=".")[0]
+            if a.log:
+                _log_axis(ax, ax.xaxis)
+        ax.set_xlabel(label(a.name))
+        ax.set_ylabel(name)
+    else:
+        raise ValueError(f"summary_map: expected a map with 1 or 2 axes, found {len(axes)}")
+    if title:
+        ax.set_title(title, fontsize=9)
+    return out
+
+
 def criterion_map(df: pd.DataFrame, x: str, y: str, gain: str = "k_theta", ax: Any = None,
                   title: str | None = None, bins: int = 30) -> dict[str, Any]:
     """Region where criterion (12) holds (k > m g l and k_w > 0) over two parameters, with the lines.

@@ -67,6 +67,7 @@ class Results:
     manifest: dict[str, Any] | None
     comparison: pd.DataFrame | None
     series: pd.DataFrame | None
+    summary: Any = None  # `sweep.summary.SweepSummary` of a sweep with a [summary]
 
 
 def load_results(path: str | Path) -> Results:
@@ -80,17 +81,22 @@ def load_results(path: str | Path) -> Results:
         manifest = storage.read_manifest(path)
     except ValueError as err:
         raise ReportError(str(err)) from None
-    frame = None
+    frame = summary = None
     if manifest is not None:
-        frame = storage.load(path, allow_incomplete=True)
+        if storage.CHUNKS in manifest.get("plan", {}).get("folders", [storage.CHUNKS]):
+            frame = storage.load(path, allow_incomplete=True)
+        if manifest.get("plan", {}).get("summary"):
+            from uavland_jax.sweep.summary import load_summary
+
+            summary = load_summary(path, allow_incomplete=True)
     comparison = pd.read_parquet(path / COMPARISON) if (path / COMPARISON).exists() else None
     series = pd.read_parquet(path / TIMESERIES) if (path / TIMESERIES).exists() else None
-    if frame is None and comparison is None and series is None:
+    if frame is None and summary is None and comparison is None and series is None:
         raise ReportError(
             f"{path}: expected a sweep results folder ({storage.MANIFEST} and {storage.CHUNKS}/) or a "
             f"`uavland paper` folder ({COMPARISON}, {TIMESERIES}), found {sorted(p.name for p in path.iterdir())[:8]}"
         )
-    return Results(path, frame, manifest, comparison, series)
+    return Results(path, frame, manifest, comparison, series, summary)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -632,6 +638,9 @@ def write_report(path: str | Path, out: str | Path | None = None, selection: Sel
                              "the relative pole error and the controllability measure (0 = uncontrollable).</p>"
                              + _table_html(frame[[*_CASE, *cols]].astype({c: str for c in _CASE})))
         figs += sweep_figures(frame, sel, sw)
+    if results.summary is not None:
+        parts.append(_summary_html(results.summary))
+        figs += summary_figures(results.summary)
     if results.comparison is not None:
         from uavland_jax.experiment import format_table
 
@@ -657,6 +666,46 @@ def write_report(path: str | Path, out: str | Path | None = None, selection: Sel
     page.write_text("\n".join(parts))
     log(f"report: wrote {page} ({len(figs)} figures)")
     return page
+
+
+def _summary_html(summary: Any, best_rows: int = 20) -> str:
+    """The summary's maps without axes (totals) and the best designs, as HTML tables."""
+    parts = ["<h2>Sweep summary (reduced on the device)</h2><p>Maps and best designs of the "
+             "<code>[summary]</code>: per cell, n designs and, per value, count / mean / min / max of its finite "
+             "values (<code>ok_mean</code> = fraction of ok designs).</p>"]
+    for name, frame in summary.maps.items():
+        if not summary.definitions[name].axes:
+            parts.append(f"<h3>Map {html.escape(name)} (totals)</h3>" + _table_html(frame))
+        elif summary.definitions[name].axes[0].categorical and len(summary.definitions[name].axes) == 1:
+            axis = summary.definitions[name].axes[0].name
+            parts.append(f"<h3>Map {html.escape(name)} (by {html.escape(axis)})</h3>"
+                         + _table_html(frame.drop(columns=[f"{axis}_bin", f"{axis}_lo", f"{axis}_hi"])))
+    if summary.best is not None and not summary.best.empty:
+        by = summary.best.attrs.get("by", "")
+        head = summary.best.groupby(_CASE, observed=True, sort=False).head(best_rows)
+        parts.append(f"<h3>Best designs{' by ' + html.escape(by) if by else ''} (first {best_rows} per case)</h3>"
+                     + _table_html(head))
+    return "\n".join(parts)
+
+
+def summary_figures(summary: Any) -> list[Figure]:
+    """Per map with axes: the fraction of ok designs and each value's mean, one panel per case."""
+    figs = []
+    for name, frame in summary.maps.items():
+        definition = summary.definitions[name]
+        if not definition.axes or len(definition.axes) > 2 or frame.empty:
+            continue
+        categorical = len(definition.axes) == 1 and definition.axes[0].categorical
+        for value in (("n",) if categorical else ()) + ("ok", *definition.values):
+            if categorical and value == "ok":
+                continue  # by status, ok is 1 on "ok" and 0 elsewhere
+            def draw(frame=frame, definition=definition, value=value) -> Any:
+                return facet(frame, lambda rows, ax, title: plots.summary_map(rows, definition, value, "mean", ax,
+                                                                              title))
+            what = {"ok": "fraction of ok designs", "n": "designs"}.get(value, f"mean of {value}")
+            figs.append(Figure(f"summary_{name}_{value}.png", f"Summary map {name!r}: {what} per cell "
+                               f"({' x '.join(a.name for a in definition.axes)}), reduced on the device.", draw))
+    return figs
 
 
 def write_index(folder: str | Path, title: str = "uavland reports") -> Path:

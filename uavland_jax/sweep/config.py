@@ -22,6 +22,7 @@ Layout of a config (every table and key is optional except `name`)::
     backend = "xla"               # gain design: "xla" or "pallas" (fused kernel, for the GPU)
     store_constants = true        # false: parameters fixed over the sweep go to the manifest once
     float32 = ["w0_*", "zeta_*"]  # stored float64 columns written as float32 (default: none)
+    rows = true                   # false: no row per design, only the [summary] (needs one)
 
     [plant]                       # Plant fields of the design plant (default Plant.ardrone())
     l = { linspace = [0.0, 0.2, 21] }
@@ -35,6 +36,19 @@ Layout of a config (every table and key is optional except `name`)::
 
     [poles.decoupling]            # per controller and axis: numbers, expressions, pairs
     x = [{ w0 = "w", zeta = 0.36 }, -3, -4, -5, -5]
+
+    [[summary.maps]]              # optional: binned maps reduced on the device (sweep.summary)
+    name = "region"
+    axes = ["l", "factor"]        # 0-3 swept parameters or result columns; "status" by code
+    bins = 40                     # or { l = 40, factor = 20 }; grid axes: a cell per value
+    range = { alpha = [0, 5] }    # needed for derived parameters and result columns
+    values = ["alpha", "w0_y"]    # count, sum, min, max per cell, besides ok
+    where = "all"                 # or "ok"
+
+    [summary.best]                # optional: the k best designs per case, as rows
+    by = "alpha"
+    k = 100
+    order = "max"
 
 A parameter value is a number (fixed), a string (an expression), or a table with exactly one of
 `values` (grid), `linspace = [a, b, n]`, `logspace = [a, b, n]` (grid, geometric), `uniform = [lo,

@@ -109,8 +109,8 @@ class DesignSpace:
                 specs.setdefault(f"{f}_eval", Expr(expr=f))
         self.specs = specs
         self.fixed: dict[str, float] = {k: v.value for k, v in specs.items() if isinstance(v, Fixed)}
-        defaults = dict(zip(field_names(), (float(getattr(Plant.ardrone(), f)) for f in field_names()),
-                            strict=True))
+        ardrone = Plant.ardrone()
+        defaults = {f: float(getattr(ardrone, f)) for f in field_names()}
         for f, v in defaults.items():
             self.fixed.setdefault(f, v)
         self.grid: list[tuple[list[str], np.ndarray]] = []  # (names, values (size, len(names)))

@@ -458,6 +458,7 @@ def load_summary(path: str | Path, allow_incomplete: bool = False) -> SweepSumma
             up = b["order"] == "min"
             frame = frame.sort_values([*keys, b["by"], "design"], ascending=[True, True, True, up, True],
                                       kind="stable").reset_index(drop=True)
+            frame.attrs["by"] = b["by"]
         best = frame
     return SweepSummary(maps, best, {m.name: m for m in definitions})
 
