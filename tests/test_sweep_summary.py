@@ -32,7 +32,7 @@ BASE = {
             {"name": "status", "axes": ["status"]},
             {"name": "total", "values": ["pole_error_y"]},
         ],
-        "best": {"by": "alpha_y", "k": 5, "order": "max"},
+        "best": {"by": "w0_y", "k": 5, "order": "min"},  # w0_y varies with the plant for both controllers
     },
 }
 
@@ -116,7 +116,8 @@ def test_maps_equal_the_rows_reduced_with_pandas(swept, name):
             np.testing.assert_array_equal(a, b)
         else:
             np.testing.assert_allclose(a.astype(float), b.astype(float), rtol=1e-12, atol=1e-14, err_msg=col)
-    assert got["n"].sum() == (len(rows) if name != "grid" else got["n"].sum())
+    inside = rows if name != "grid" else rows[rows["k_theta"].between(0.0, 8.0)]  # grid: k_theta's range
+    assert got["n"].sum() == len(inside) and 0 < len(inside)
 
 
 def test_map_axes_and_totals(swept):
@@ -142,7 +143,8 @@ def test_best_equals_the_top_rows(swept):
     rows = load(swept)
     best = load_summary(swept).best
     for controller, g in rows[rows["ok"]].groupby("controller", observed=True):
-        want = g.sort_values(["alpha_y", "design"], ascending=[False, True], kind="stable").head(5)
+        assert g["w0_y"].nunique() > 5  # ranked by value, not only by ties
+        want = g.sort_values(["w0_y", "design"], ascending=[True, True], kind="stable").head(5)
         got = best[best["controller"] == controller]
         np.testing.assert_array_equal(got["design"].to_numpy(), want["design"].to_numpy())
         assert list(got.columns) == list(rows.columns)
@@ -193,7 +195,7 @@ def test_unknown_summary_column_fails_before_writing(tmp_path, summary, message)
         run(config(256, summary=summary), out, log=quiet, tty=False)
     assert message in str(info.value)
     assert "found" in str(info.value)
-    assert not any((out / SUMMARY).glob("*.parquet"))
+    assert not out.exists()  # checked before the folder is prepared: the corrected config can use it
 
 
 def synthetic(n: int, seed: int = 0) -> dict[str, np.ndarray]:
@@ -220,6 +222,8 @@ def test_private_copies_and_blocks_give_the_same_reduction():
     valid = jnp.arange(n) < n - 37  # padding rows at the end
     one = reduce_maps(maps[:1] + maps[2:], cols, valid, groups=1)
     many = reduce_maps(maps[:1] + maps[2:], cols, valid, groups=128)
+    one = {k[4:]: v for k, v in one.items()}  # "map.region.n" -> "region.n"
+    many = {k[4:]: v for k, v in many.items()}
     for key in one:
         a, b = np.asarray(one[key]), np.asarray(many[key])
         if key.endswith(("n", "count", "min", "max")):
@@ -266,8 +270,29 @@ def test_report_of_a_summary_only_sweep(tmp_path):
     res = CliRunner().invoke(app, ["--no-compile-cache", "report", str(out), "--out", str(tmp_path / "rep")])
     assert res.exit_code == 0, res.output
     page = (tmp_path / "rep" / "index.html").read_text()
-    assert "Sweep summary" in page and "Best designs by alpha_y" in page and "Map total (totals)" in page
+    assert "Sweep summary" in page and "Best designs by w0_y" in page and "Map total (totals)" in page
     pngs = {p.name for p in (tmp_path / "rep").glob("*.png")}
     assert {"summary_region_ok.png", "summary_region_alpha.png", "summary_region_w0_y.png",
             "summary_grid_ok.png", "summary_status_n.png"} <= pngs
     assert all((tmp_path / "rep" / p).stat().st_size > 5000 for p in pngs)
+
+
+def test_best_by_an_unstored_float32_column_and_reserved_map_names(tmp_path):
+    """`best.by` not stored (or stored as float32) still ranks in float64; maps may be named like
+    the best rows' keys; a range on a log_uniform axis keeps its log cells."""
+    summary = {"maps": [{"name": "row", "axes": ["m"], "range": {"m": [0.3, 1.5]}, "bins": 4},
+                        {"name": "best", "values": ["w0_y"]}],
+               "best": {"by": "w0_y", "k": 6, "order": "min"}}
+    stored = {**BASE, "summary": summary, "run": {"chunk_size": 256, "columns": ["alpha*", "w0_y"]}}
+    hidden = {**BASE, "summary": summary, "run": {"chunk_size": 4096, "rows": False, "columns": ["alpha*"],
+                                                  "float32": ["w0_*", "alpha*"]}}
+    run(parse(stored), tmp_path / "a", log=quiet, tty=False)
+    run(parse(hidden), tmp_path / "b", log=quiet, tty=False)
+    a, b = load_summary(tmp_path / "a"), load_summary(tmp_path / "b")
+    assert b.best["w0_y"].dtype == np.float64 and b.best["alpha"].dtype == np.float32
+    np.testing.assert_array_equal(a.best["design"], b.best["design"])
+    np.testing.assert_array_equal(a.best["w0_y"], b.best["w0_y"])
+    axis = a.definitions["row"].axes[0]
+    assert axis.log and np.allclose(axis.edges, np.geomspace(0.3, 1.5, 5))
+    pd.testing.assert_frame_equal(a.maps["row"], b.maps["row"], rtol=1e-12)
+    assert a.maps["best"]["n"].tolist() == [900, 900]

@@ -41,7 +41,9 @@ Layout of a config (every table and key is optional except `name`)::
     name = "region"
     axes = ["l", "factor"]        # 0-3 swept parameters or result columns; "status" by code
     bins = 40                     # or { l = 40, factor = 20 }; grid axes: a cell per value
-    range = { alpha = [0, 5] }    # needed for derived parameters and result columns
+    log = { l = false }           # default: true for log_uniform and logspace parameters
+    # range = { alpha = [0, 5] }  # [lo, hi] of an axis: needed for derived parameters and
+                                  # result columns (then `alpha` must be one of the axes)
     values = ["alpha", "w0_y"]    # count, sum, min, max per cell, besides ok
     where = "all"                 # or "ok"
 
@@ -569,7 +571,8 @@ class SweepConfig(_Model):
         """`[summary]` names, bins and ranges; output columns are checked when the sweep is traced."""
         out = []
         if not self.run.rows and self.summary.empty():
-            out.append("run.rows: expected true when the config has no [summary] (false would store nothing)")
+            out.append("run.rows: expected true when the config has no [summary] (false would store "
+                       "nothing), found false")
         specs = self.tables()
         names = [m.name for m in self.summary.maps]
         for i, m in enumerate(self.summary.maps):
@@ -580,14 +583,16 @@ class SweepConfig(_Model):
                 out.append(f"{key}.name: expected distinct map names, found {m.name!r} twice")
             if len(set(m.axes)) != len(m.axes):
                 out.append(f"{key}.axes: expected distinct names, found {m.axes}")
+            if len(set(m.values)) != len(m.values):
+                out.append(f"{key}.values: expected distinct names, found {m.values}")
             for table in ("range", "log") + (("bins",) if isinstance(m.bins, dict) else ()):
                 for name in sorted(set(getattr(m, table)) - set(m.axes)):
                     out.append(f"{key}.{table}.{name}: expected one of the axes {m.axes}, found {name!r}")
+            bad_range = set()
             for name, (lo, hi) in m.range.items():
                 if not lo < hi:
                     out.append(f"{key}.range.{name}: expected lo < hi, found [{lo:g}, {hi:g}]")
-                elif m.log.get(name) and lo <= 0:
-                    out.append(f"{key}.range.{name}: expected lo > 0 for a log axis, found [{lo:g}, {hi:g}]")
+                    bad_range.add(name)
             from uavland_jax.sweep.summary import resolve_axis  # imports this module
 
             cells = 1
@@ -596,6 +601,8 @@ class SweepConfig(_Model):
                 if isinstance(spec, Fixed) or (spec is None and name in field_names()):
                     out.append(f"{key}.axes: expected swept parameters or result columns, "
                                f"found {name!r}, which is fixed")
+                    continue
+                if name in bad_range:
                     continue
                 try:
                     cells *= resolve_axis(self, m, name, key).bins

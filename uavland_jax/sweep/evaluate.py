@@ -321,9 +321,9 @@ def chunk_function(space: DesignSpace, case: Case, padded: int,
 
     `sharding` (a `NamedSharding` over the design axis) splits the chunk over devices. A level
     with `Level.fused` False is called between the jitted programs (see `Level`).
-    `select` (traced): the result columns to return, e.g. the stored ones cast as stored
-    (`runner.selection`); columns it drops are not computed (XLA removes the code that only they
-    need) and never leave the device. Default: every column.
+    `select` (traced): the result columns to return, e.g. the stored ones and those a summary
+    reads (`runner.selection`); columns it drops are not computed (XLA removes the code that only
+    they need) and never leave the device. Default: every column.
     Indices past the last design are clipped to it (padding of the last chunk, so that every
     chunk has one shape and one compilation); the caller drops those rows.
     """

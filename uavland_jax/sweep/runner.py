@@ -130,9 +130,6 @@ class _Compiled:
             for c in self.cases:
                 key = (config.hash(), c, self.padded, chunk, sharding)
                 if key not in _REDUCERS:
-                    if all(LEVELS[lv].fused for lv in config.levels):
-                        # result names are known once traced (no compilation): a bad name fails here
-                        summary.check_columns(config, set(jax.eval_shape(self.fns[c], jnp.int64(0), self.table)))
                     if len(_REDUCERS) >= 64:
                         _REDUCERS.pop(next(iter(_REDUCERS)))
                     _REDUCERS[key] = self._reducer()
@@ -144,6 +141,7 @@ class _Compiled:
     def _reducer(self) -> Callable:
         space, padded, chunk = self.space, self.padded, self.chunk
         maps, best = summary.resolve(space.config), space.config.summary.best
+        needed = summary.needed(space.config)
         layout: list = []
 
         @jax.jit
@@ -152,6 +150,9 @@ class _Compiled:
             # past the last design (the last chunk)
             row = jnp.arange(padded, dtype=jnp.int64)
             valid = (row < chunk) & (start + row < space.size)
+            # a column that this case lacks (another controller's gain, say) is NaN here: its
+            # values count nowhere, its axis puts the designs in no cell, it ranks none of them
+            cols = {**{k: jnp.full((padded,), jnp.nan) for k in needed - set(cols)}, **cols}
             out = summary.reduce_maps(maps, cols, valid)
             if best is not None:
                 out.update(summary.reduce_best(best.by, best.k, best.order, cols, valid,
@@ -163,8 +164,35 @@ class _Compiled:
     def summarize(self, case: Case, out: dict[str, jax.Array], start: int) -> tuple[dict[str, jax.Array], list]:
         """The chunk's partial maps and best rows on the device (`summary.reduce_maps`/`_best`),
         packed (`summary.pack`): (arrays, layout)."""
-        summary.check_columns(self.space.config, set(out))  # levels run from the host (MJX) add columns late
+        if not all(LEVELS[lv].fused for lv in self.space.config.levels):
+            # a level run from the host (MJX) adds its columns only here; `check_summary` left
+            # them out, so each case must have every summary column itself
+            summary.check_columns(self.space.config, set(out))
         return self.reducers[case](out, jnp.int64(start))
+
+
+_CHECKED: set[str] = set()  # config hashes whose summary columns `check_summary` accepted
+
+
+def check_summary(space: DesignSpace) -> None:
+    """ConfigError if a `[summary]` names a column that no case of the sweep produces; run before
+    anything is written or compiled (the result names come from tracing the evaluation, shapes
+    only). A column that only some cases have is NaN in the others (`_Compiled._reducer`). With
+    a level run from the host (MJX), whose columns are known only per chunk, the check happens
+    at the first chunk instead (`_Compiled.summarize`)."""
+    config = space.config
+    if config.summary.empty() or config.hash() in _CHECKED:
+        return
+    if not all(LEVELS[lv].fused for lv in config.levels):
+        return
+    from uavland_jax.sweep.evaluate import evaluate_chunk
+
+    params = {k: jax.ShapeDtypeStruct((1,), jnp.float64) for k in space.columns}
+    available = set(space.columns)
+    for case in cases(config):
+        available |= set(jax.eval_shape(lambda p, c=case: evaluate_chunk(space, c, p), params))
+    summary.check_columns(config, available)
+    _CHECKED.add(config.hash())
 
 
 def _stored(space: DesignSpace, out: dict[str, jax.Array]) -> dict[str, jax.Array]:
@@ -359,6 +387,7 @@ def run(config: SweepConfig, out: str | Path, resume: bool = False, devices: lis
     space = DesignSpace(config)
     the_plan = plan(config, space)
     index, count = distributed.process()
+    check_summary(space)  # before the folder is prepared: a bad name leaves no files behind
     devinfo = distributed.describe_devices()
     started = storage.now()
     error: ConfigError | None = None
@@ -452,6 +481,7 @@ def dry_run(config: SweepConfig, devices: list[Any] | None = None, time_it: bool
     measured per-chunk time times the chunks of this process (compilation excluded).
     """
     space = DesignSpace(config)
+    check_summary(space)
     p = plan(config, space)
     index, count = distributed.process()
     n_mine = len(distributed.my_chunks(p["chunks"], index, count))
@@ -505,7 +535,8 @@ def dry_run(config: SweepConfig, devices: list[Any] | None = None, time_it: bool
     out_bytes = n_cols * 8 * p["rows"]
     per_chunk = total_s
     lines += [
-        f"  columns: up to {n_cols + 4} per row; result size before compression ~{out_bytes / 1e6:.1f} MB",
+        (f"  columns: up to {n_cols + 4} per row; result size before compression ~{out_bytes / 1e6:.1f} MB"
+         if config.run.rows else f"  rows: none stored (run.rows = false); {n_cols} columns kept on the device"),
         "  device memory per chunk (largest case): "
         + (f"{mem / 1e6:.1f} MB (XLA memory analysis)" if mem else
            f"~{n_cols * 8 * compiled.padded * 4 / 1e6:.1f} MB (4x the outputs, no analysis available)"),

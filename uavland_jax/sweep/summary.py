@@ -96,13 +96,17 @@ def resolve_axis(config: SweepConfig, m: MapSpec, name: str, key: str) -> Axis:
     from uavland_jax.sweep.evaluate import STATUS
 
     if name == "status":
+        for table in ("range", "log"):
+            if name in getattr(m, table):
+                raise ConfigError(f"{key}.{table}.status: expected none for the status axis (one cell per "
+                                  f"status code), found {getattr(m, table)[name]}")
         return Axis(name, tuple(float(i) for i in range(len(STATUS) + 1)), False, categorical=True)
     spec = config.tables().get(name)
     bins = m.bins.get(name, DEFAULT_BINS) if isinstance(m.bins, dict) else m.bins
     log = m.log.get(name)
     if name in m.range:
         lo, hi = m.range[name]
-        log = bool(log)
+        log = isinstance(spec, LogUniform | Logspace) if log is None else log
     elif isinstance(spec, Uniform | LogUniform):
         lo, hi = spec.bounds
         log = isinstance(spec, LogUniform) if log is None else log
@@ -118,9 +122,10 @@ def resolve_axis(config: SweepConfig, m: MapSpec, name: str, key: str) -> Axis:
     elif isinstance(spec, Fixed):
         raise ConfigError(f"{key}.axes: expected swept parameters or result columns, found {name!r}, which is fixed")
     else:
+        kind = "a derived parameter" if spec is not None else "not a parameter of this sweep (a result column?)"
         raise ConfigError(
-            f"{key}.range.{name}: expected [lo, hi] for the axis {name!r} (a derived parameter or a "
-            f"result column has no range of its own), found none"
+            f"{key}.range.{name}: expected [lo, hi] for the axis {name!r}, which is {kind} and so has no "
+            f"range of its own; found none"
         )
     if log and lo <= 0:
         raise ConfigError(f"{key}.range.{name}: expected lo > 0 for a log axis, found [{lo:g}, {hi:g}]")
@@ -220,8 +225,9 @@ def _unkey(i: jax.Array) -> jax.Array:
 
 def reduce_maps(maps: list[Map], cols: dict[str, jax.Array], valid: jax.Array,
                 groups: int | None = None) -> dict[str, jax.Array]:
-    """The partial maps of one chunk (jittable): `{map}.n` (cells,) int64 and, per value v,
-    `{map}.{v}.count` (int64), `.sum`, `.min`, `.max` (float64; min and max NaN where count is 0).
+    """The partial maps of one chunk (jittable): `map.{name}.n` (cells,) int64 and, per value v,
+    `map.{name}.{v}.count` (int64), `.sum`, `.min`, `.max` (float64; min and max NaN where count
+    is 0; -0.0 counts below +0.0).
     `valid`: (B,) False for padding rows. `groups`: private copies of each map (`default_groups`).
 
     Three scatters per map: a float64 sum of [1, use_v, use_v * v] over the values (the counts
@@ -238,7 +244,7 @@ def reduce_maps(maps: list[Map], cols: dict[str, jax.Array], valid: jax.Array,
         use = jnp.stack([jnp.isfinite(x[:, j]) & (ok if (m.where == "ok" and v != "ok") else True)
                          for j, v in enumerate(names)], axis=1)
         cell = _cell(m, cols, valid)
-        g = max(1, min(groups, (1 << 24) // (m.cells * (1 + 2 * k))))  # <= 128 MiB of copies
+        g = max(1, min(groups, (1 << 24) // (m.cells * (1 + 2 * k))))  # sums <= 128 MiB, min + max as much again
         if g > 1:  # design i goes to copy i mod g; designs outside every cell stay out
             cell = jnp.where(cell == m.cells, g * m.cells, (jnp.arange(n) % g).astype(jnp.int32) * m.cells + cell)
         seg = g * m.cells + 1  # the last segment collects designs outside every cell
@@ -249,12 +255,12 @@ def reduce_maps(maps: list[Map], cols: dict[str, jax.Array], valid: jax.Array,
         counts = sums[:, 1:1 + k]
         lo = jnp.where(counts > 0, _unkey(lo), jnp.nan)
         hi = jnp.where(counts > 0, _unkey(hi), jnp.nan)
-        out[f"{m.name}.n"] = sums[:, 0].astype(jnp.int64)
+        out[f"map.{m.name}.n"] = sums[:, 0].astype(jnp.int64)
         for j, v in enumerate(names):
-            out[f"{m.name}.{v}.count"] = counts[:, j].astype(jnp.int64)
-            out[f"{m.name}.{v}.sum"] = sums[:, 1 + k + j]
-            out[f"{m.name}.{v}.min"] = lo[:, j]
-            out[f"{m.name}.{v}.max"] = hi[:, j]
+            out[f"map.{m.name}.{v}.count"] = counts[:, j].astype(jnp.int64)
+            out[f"map.{m.name}.{v}.sum"] = sums[:, 1 + k + j]
+            out[f"map.{m.name}.{v}.min"] = lo[:, j]
+            out[f"map.{m.name}.{v}.max"] = hi[:, j]
     return out
 
 
@@ -265,12 +271,15 @@ def reduce_best(by: str, k: int, order: str, cols: dict[str, jax.Array], valid: 
                 stored: Callable[[dict[str, jax.Array]], dict[str, jax.Array]]) -> dict[str, jax.Array]:
     """The k best rows of one chunk (jittable): ok, finite `by`, not padding; `best.index` the rows
     in the chunk (ascending), `best.found` whether the slot holds a design (fewer than k may
-    qualify). Of designs tied at the k-th value, the lower indices are taken, so that any
-    chunking selects the same designs (`lax.top_k` alone leaves that open).
+    qualify), `row.{column}` the stored columns of those rows and `by` in float64. Of designs
+    tied at the k-th value, the lower indices are taken, so that any chunking selects the same
+    designs (`lax.top_k` alone leaves that open).
 
     The k-th best value comes from two `top_k` stages: the best min(k, 4096) of every block of
-    4096 designs, then the best k of those (on one H100, 2^21 designs: 3.5-4.6e9 designs/s
-    against 1.8e9 for one `top_k` over the chunk, `benchmarks/bench_summary.py`).
+    4096 designs, then the best k of those (two bare stages: 3.0-4.6e9 designs/s on an H100 and
+    an H200, 2^21 designs, against 1.4-1.8e9 for one `top_k`). With the selection of the ties and
+    the gather, this function ran at 1.0-1.1e9 (k = 100) and 1.8-2.2e9 (k = 1000) designs/s
+    (`benchmarks/bench_summary.py`).
     """
     x = cols[by].astype(jnp.float64)
     score = jnp.where(valid & cols["ok"] & jnp.isfinite(x), x if order == "max" else -x, -jnp.inf) + 0.0  # no -0.0
@@ -287,6 +296,7 @@ def reduce_best(by: str, k: int, order: str, cols: dict[str, jax.Array], valid: 
     index = jnp.nonzero(take, size=k, fill_value=0)[0]
     found = (jnp.arange(k) < jnp.sum(take)) & (score[index] > -jnp.inf)
     rows = {name: v[index] for name, v in stored(cols).items()}
+    rows[by] = x[index]  # the ranking column, stored or not, in float64 (`load_summary` sorts by it)
     return {"best.index": index, "best.found": found, **{f"row.{n}": v for n, v in rows.items()}}
 
 
@@ -322,7 +332,7 @@ def map_table(maps: list[Map], host: dict[str, np.ndarray], case: Any):
 
     parts = []
     for m in maps:
-        n = host[f"{m.name}.n"]
+        n = host[f"map.{m.name}.n"]
         cell = np.nonzero(n)[0]
         for v in ("ok", *m.values):
             cols = {"controller": case.controller, "model": case.model, "level": case.level,
@@ -331,20 +341,12 @@ def map_table(maps: list[Map], host: dict[str, np.ndarray], case: Any):
             data["cell"] = pa.array(cell.astype(np.int64))
             data["n"] = pa.array(n[cell])
             for stat in ("count", "sum", "min", "max"):
-                data[stat] = pa.array(host[f"{m.name}.{v}.{stat}"][cell])
+                data[stat] = pa.array(host[f"map.{m.name}.{v}.{stat}"][cell])
             parts.append(pa.table(data))
     schema = pa.schema([("controller", pa.string()), ("model", pa.string()), ("level", pa.string()),
                         ("map", pa.string()), ("value", pa.string()), ("cell", pa.int64()), ("n", pa.int64()),
                         ("count", pa.int64()), ("sum", pa.float64()), ("min", pa.float64()), ("max", pa.float64())])
     return pa.concat_tables([t.cast(schema) for t in parts]) if parts else schema.empty_table()
-
-
-def best_columns(host: dict[str, np.ndarray], start: int) -> dict[str, np.ndarray]:
-    """The found best rows of one case's chunk as host columns, `design` first."""
-    found = host["best.found"]
-    cols = {"design": (start + host["best.index"][found]).astype(np.int64)}
-    cols.update({k[4:]: v[found] for k, v in host.items() if k.startswith("row.")})
-    return cols
 
 
 def _files(folder: Path, chunks: set[int]) -> list[Path]:
