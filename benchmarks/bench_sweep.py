@@ -87,6 +87,7 @@ def main() -> None:
     chunk = plan["chunk_size"]
 
     t = time.perf_counter()
+    runner_mod.check_summary(space)  # the summary's column check traces the evaluation once per config
     compiled = runner_mod._Compiled(space, config, chunk)
     outs = {c: compiled(c, 0) for c in compiled.cases}
     jax.block_until_ready(outs)
