@@ -296,3 +296,20 @@ def test_best_by_an_unstored_float32_column_and_reserved_map_names(tmp_path):
     assert axis.log and np.allclose(axis.edges, np.geomspace(0.3, 1.5, 5))
     pd.testing.assert_frame_equal(a.maps["row"], b.maps["row"], rtol=1e-12)
     assert a.maps["best"]["n"].tolist() == [900, 900]
+
+
+def test_a_column_of_one_controller_only_is_nan_for_the_others(tmp_path):
+    """K_y_15 exists for coupled (5 y states) but not model_free (3): accepted, counted for coupled
+    only; a name no controller has is rejected."""
+    summary = {"maps": [{"name": "gain", "axes": ["l"], "bins": 2, "values": ["K_y_15"]}],
+               "best": {"by": "K_y_15", "k": 3}}
+    run(config(4096, rows=False, summary=summary), tmp_path / "res", log=quiet, tty=False)
+    s = load_summary(tmp_path / "res")
+    gain = s.maps["gain"].assign(controller=lambda f: f["controller"].astype(str)).groupby("controller").sum(
+        numeric_only=True)
+    assert gain.loc["coupled", "K_y_15_count"] == gain.loc["coupled", "n"] == 900
+    assert gain.loc["model_free", "K_y_15_count"] == 0 and gain.loc["model_free", "n"] == 900
+    assert set(s.best["controller"].astype(str)) == {"coupled"} and len(s.best) == 3
+    with pytest.raises(ConfigError, match="found 'K_y_16'"):
+        run(config(4096, summary={"maps": [{"name": "g", "values": ["K_y_16"]}]}), tmp_path / "bad",
+            log=quiet, tty=False)
