@@ -10,8 +10,9 @@ m, J_yy log-uniform; random values with 1% NaN; random ok and status) go through
                    scatter  one segment_sum / segment_min / segment_max per statistic and value;
                    stacked  the statistics of every value stacked, one scatter per kind;
                    intkey   stacked, min and max as integer scatters of order-preserving keys;
-                   fused    three scatters per map (`fused`), fused_g16 / _g128 the same over 16
-                            or 128 private copies of each map;
+                   fused    three scatters per map (`summary.reduce_maps(groups=1)`),
+                            fused_g16 / _g128 the same over 16 or 128 private copies of each
+                            map (the library's own default on a GPU is 128, on a CPU 1);
   best_<k>_<how>   the k best of the designs by one value: `summary.reduce_best` ("library"),
                    `lax.top_k` over the chunk ("topk"), or per block of 4096 then over the
                    blocks' candidates ("blocks").
@@ -33,7 +34,7 @@ import uavland_jax  # noqa: F401  (float64 on)
 from uavland_jax.sweep import load_config
 from uavland_jax.sweep import summary as summary_mod
 from uavland_jax.sweep.evaluate import STATUS
-from uavland_jax.sweep.summary import Map, _cell
+from uavland_jax.sweep.summary import Map, _cell, _key, _unkey
 
 VALUES = ("alpha", "w0_y", "zeta_y", "pole_error_y")
 
@@ -63,6 +64,8 @@ def _stack_stats(m: Map, cols, valid):
 
 
 def stacked(maps, cols, valid, intkey: bool = False):
+    """Two scatters of sums and counts and one each of min and max per map, as float64 or (with
+    `intkey`) as integer keys (`summary._key`); the library's output layout."""
     out = {}
     for m in maps:
         cell, x, use = _stack_stats(m, cols, valid)
@@ -71,62 +74,19 @@ def stacked(maps, cols, valid, intkey: bool = False):
                                      cell, seg)[:-1]
         sums = jax.ops.segment_sum(jnp.where(use, x, 0.0), cell, seg)[:-1]
         if intkey:
-            lo = to_key(jnp.where(use, x, jnp.inf))
-            hi = to_key(jnp.where(use, x, -jnp.inf))
-            mins = from_key(jax.ops.segment_min(lo, cell, seg)[:-1])
-            maxs = from_key(jax.ops.segment_max(hi, cell, seg)[:-1])
+            mins = _unkey(jax.ops.segment_min(_key(jnp.where(use, x, jnp.inf)), cell, seg)[:-1])
+            maxs = _unkey(jax.ops.segment_max(_key(jnp.where(use, x, -jnp.inf)), cell, seg)[:-1])
         else:
             mins = jax.ops.segment_min(jnp.where(use, x, jnp.inf), cell, seg)[:-1]
             maxs = jax.ops.segment_max(jnp.where(use, x, -jnp.inf), cell, seg)[:-1]
-        out[f"{m.name}.n"] = counts[:, 0]
+        found = counts[:, 1:] > 0
+        out[f"map.{m.name}.n"] = counts[:, 0]
         for j, v in enumerate(("ok", *m.values)):
-            out[f"{m.name}.{v}.count"] = counts[:, j + 1]
-            out[f"{m.name}.{v}.sum"] = sums[:, j]
-            out[f"{m.name}.{v}.min"] = mins[:, j]
-            out[f"{m.name}.{v}.max"] = maxs[:, j]
+            out[f"map.{m.name}.{v}.count"] = counts[:, j + 1]
+            out[f"map.{m.name}.{v}.sum"] = sums[:, j]
+            out[f"map.{m.name}.{v}.min"] = jnp.where(found[:, j], mins[:, j], jnp.nan)
+            out[f"map.{m.name}.{v}.max"] = jnp.where(found[:, j], maxs[:, j], jnp.nan)
     return out
-
-
-def fused(maps, cols, valid, groups: int = 1):
-    """Three scatters per map: one float64 sum of [1, use_v, use_v x_v] (counts exact below
-    2^53), one integer min and one integer max of order-preserving keys; with `groups` > 1
-    the designs are spread over that many private copies of the map (less contention on one
-    cell's atomics), summed after."""
-    out = {}
-    n = valid.shape[0]
-    for m in maps:
-        cell, x, use = _stack_stats(m, cols, valid)
-        k = x.shape[1]
-        if groups > 1:
-            g = (jnp.arange(n) % groups).astype(jnp.int32)
-            cell = jnp.where(cell == m.cells, groups * m.cells, g * m.cells + cell)
-        seg = groups * m.cells + 1
-        adds = jnp.concatenate([jnp.ones((n, 1)), use.astype(jnp.float64), jnp.where(use, x, 0.0)], axis=1)
-        sums = jax.ops.segment_sum(adds, cell, seg)[:-1]
-        mins = jax.ops.segment_min(to_key(jnp.where(use, x, jnp.inf)), cell, seg)[:-1]
-        maxs = jax.ops.segment_max(to_key(jnp.where(use, x, -jnp.inf)), cell, seg)[:-1]
-        if groups > 1:
-            sums = sums.reshape(groups, m.cells, -1).sum(0)
-            mins = mins.reshape(groups, m.cells, -1).min(0)
-            maxs = maxs.reshape(groups, m.cells, -1).max(0)
-        mins, maxs = from_key(mins), from_key(maxs)
-        out[f"{m.name}.n"] = sums[:, 0].astype(jnp.int64)
-        for j, v in enumerate(("ok", *m.values)):
-            out[f"{m.name}.{v}.count"] = sums[:, 1 + j].astype(jnp.int64)
-            out[f"{m.name}.{v}.sum"] = sums[:, 1 + k + j]
-            out[f"{m.name}.{v}.min"] = mins[:, j]
-            out[f"{m.name}.{v}.max"] = maxs[:, j]
-    return out
-
-
-def to_key(x: jax.Array) -> jax.Array:
-    """float64 -> int64 with the same order (no NaN): negative floats get their magnitude bits flipped."""
-    i = jax.lax.bitcast_convert_type(x, jnp.int64)
-    return jnp.where(i < 0, i ^ jnp.int64(0x7FFFFFFFFFFFFFFF), i)
-
-
-def from_key(i: jax.Array) -> jax.Array:
-    return jax.lax.bitcast_convert_type(jnp.where(i < 0, i ^ jnp.int64(0x7FFFFFFFFFFFFFFF), i), jnp.float64)
 
 
 def best_topk(score, k):
@@ -173,9 +133,9 @@ def main() -> None:
     variants = {"library": lambda c, v: summary_mod.reduce_maps(maps, c, v),
                 "stacked": lambda c, v: stacked(maps, c, v),
                 "intkey": lambda c, v: stacked(maps, c, v, intkey=True),
-                "fused": lambda c, v: fused(maps, c, v),
-                "fused_g16": lambda c, v: fused(maps, c, v, 16),
-                "fused_g128": lambda c, v: fused(maps, c, v, 128)}
+                "fused": lambda c, v: summary_mod.reduce_maps(maps, c, v, groups=1),
+                "fused_g16": lambda c, v: summary_mod.reduce_maps(maps, c, v, groups=16),
+                "fused_g128": lambda c, v: summary_mod.reduce_maps(maps, c, v, groups=128)}
     ref = None
     for name, fn in variants.items():
         out, rate, cs = timed(fn, cols, valid)
@@ -186,7 +146,7 @@ def main() -> None:
         else:
             for key, v in ref.items():
                 if key.endswith((".n", ".count", ".min", ".max")):
-                    same &= bool(np.array_equal(v, out[key]))
+                    same &= bool(np.array_equal(v, out[key], equal_nan=True))
                 else:
                     same &= bool(np.allclose(v, out[key], rtol=1e-9, atol=1e-9))
         result[f"maps_{name}"] = {"designs_per_s": float(f"{rate:.4g}"), "compile_s": round(cs, 2), "equal": same}
