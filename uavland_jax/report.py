@@ -83,7 +83,7 @@ def load_results(path: str | Path) -> Results:
         raise ReportError(str(err)) from None
     frame = summary = None
     if manifest is not None:
-        if storage.CHUNKS in manifest.get("plan", {}).get("folders", [storage.CHUNKS]):
+        if storage.CHUNKS in storage.plan_folders(manifest.get("plan", {})):
             frame = storage.load(path, allow_incomplete=True)
         if manifest.get("plan", {}).get("summary"):
             from uavland_jax.sweep.summary import load_summary

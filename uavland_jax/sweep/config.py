@@ -573,7 +573,6 @@ class SweepConfig(_Model):
         if not self.run.rows and self.summary.empty():
             out.append("run.rows: expected true when the config has no [summary] (false would store "
                        "nothing), found false")
-        specs = self.tables()
         names = [m.name for m in self.summary.maps]
         for i, m in enumerate(self.summary.maps):
             key = f"summary.maps[{i}]"
@@ -597,11 +596,6 @@ class SweepConfig(_Model):
 
             cells = 1
             for name in m.axes:
-                spec = specs.get(name)
-                if isinstance(spec, Fixed) or (spec is None and name in field_names()):
-                    out.append(f"{key}.axes: expected swept parameters or result columns, "
-                               f"found {name!r}, which is fixed")
-                    continue
                 if name in bad_range:
                     continue
                 try:

@@ -24,7 +24,7 @@ import numpy as np
 
 from uavland_jax.sweep import distributed, storage, summary
 from uavland_jax.sweep.config import ConfigError, Fixed, SweepConfig
-from uavland_jax.sweep.evaluate import LEVELS, STATUS, Case, cases, chunk_function, resolve_level
+from uavland_jax.sweep.evaluate import LEVELS, STATUS, Case, cases, chunk_function, evaluate_chunk, resolve_level
 from uavland_jax.sweep.sampling import DesignSpace
 
 # Test hook: seconds to sleep after each chunk, so that a test can kill a sweep mid-run.
@@ -125,6 +125,7 @@ class _Compiled:
         replicated = jax.sharding.NamedSharding(self.mesh, jax.sharding.PartitionSpec())
         self.table = jax.device_put(jnp.asarray(space.table, dtype=jnp.float64), replicated)
         self.space = space
+        self.maps = summary.resolve(config)  # the maps with their edges, once per sweep
         self.reducers: dict[Case, Callable] = {}
         if not config.summary.empty():
             for c in self.cases:
@@ -139,8 +140,8 @@ class _Compiled:
         return self.fns[case](jnp.int64(start), self.table)
 
     def _reducer(self) -> Callable:
-        space, padded, chunk = self.space, self.padded, self.chunk
-        maps, best = summary.resolve(space.config), space.config.summary.best
+        space, padded, chunk, maps = self.space, self.padded, self.chunk, self.maps
+        best = space.config.summary.best
         needed = summary.needed(space.config)
         layout: list = []
 
@@ -185,8 +186,6 @@ def check_summary(space: DesignSpace) -> None:
         return
     if not all(LEVELS[lv].fused for lv in config.levels):
         return
-    from uavland_jax.sweep.evaluate import evaluate_chunk
-
     params = {k: jax.ShapeDtypeStruct((1,), jnp.float64) for k in space.columns}
     available = set(space.columns)
     for case in cases(config):
@@ -283,15 +282,15 @@ def row_columns(space: DesignSpace, host: dict[str, np.ndarray], design: np.ndar
     return cols
 
 
-def summary_tables(space: DesignSpace, sums: dict[Case, tuple[dict[str, jax.Array], list]], start: int,
-                   n: int) -> tuple[Any, Any]:
+def summary_tables(compiled: _Compiled, sums: dict[Case, tuple[dict[str, jax.Array], list]],
+                   start: int) -> tuple[Any, Any]:
     """A chunk's partial maps (`summary.map_table`, every case) and best rows (`host_table`) as
     arrow tables, from the device reductions (`_Compiled.summarize`); None where not configured."""
     import pyarrow as pa
 
+    space, maps = compiled.space, compiled.maps
     got = jax.device_get([packed for packed, _ in sums.values()])  # Case keys do not sort: a list
     host = {c: summary.unpack(h, layout) for (c, (_, layout)), h in zip(sums.items(), got, strict=True)}
-    maps = summary.resolve(space.config)
     map_table = pa.concat_tables([summary.map_table(maps, h, c) for c, h in host.items()]) if maps else None
     best = None
     if space.config.summary.best is not None:
@@ -426,7 +425,7 @@ def run(config: SweepConfig, out: str | Path, resume: bool = False, devices: lis
             n = n_of(c)
             name = storage.part_name(c)
             if sums:  # the summaries first: a chunk counts as done once its row file exists too
-                maps, best = summary_tables(space, sums, c * chunk, n)
+                maps, best = summary_tables(compiled, sums, c * chunk)
                 if maps is not None:
                     storage.write_table(out / summary.SUMMARY / name, maps, config.run.compression)
                 if best is not None:

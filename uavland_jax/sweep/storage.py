@@ -121,10 +121,14 @@ def read_manifest(out: Path) -> dict[str, Any] | None:
         ) from None
 
 
+def plan_folders(plan: dict[str, Any]) -> list[str]:
+    """The per-chunk folders of a chunk plan (`runner.plan`; sweeps older than the key: chunks/)."""
+    return list(plan.get("folders", [CHUNKS]))
+
+
 def folders(out: Path) -> list[str]:
-    """The per-chunk folders of a results folder (its plan's `folders`; older sweeps: chunks/)."""
-    manifest = read_manifest(Path(out))
-    return list((manifest or {}).get("plan", {}).get("folders", [CHUNKS]))
+    """The per-chunk folders of a results folder (`plan_folders` of its manifest's plan)."""
+    return plan_folders((read_manifest(Path(out)) or {}).get("plan", {}))
 
 
 def done_chunks(out: Path) -> set[int]:
@@ -196,7 +200,7 @@ def prepare(out: Path, config: SweepConfig, plan: dict[str, Any], devices: dict[
                 f"({sorted(p.name for p in out.iterdir())[:5]}); refusing to write there"
             )
         out.mkdir(parents=True, exist_ok=True)
-        for name in plan.get("folders", [CHUNKS]):
+        for name in plan_folders(plan):
             (out / name).mkdir(exist_ok=True)
         manifest = new_manifest(config, plan, devices)
         write_manifest(out, manifest)
@@ -215,7 +219,7 @@ def prepare(out: Path, config: SweepConfig, plan: dict[str, Any], devices: dict[
             f"--out {out}: already holds {state} results of this sweep; expected --resume to finish "
             f"missing chunks, or a new --out (results are never overwritten)"
         )
-    for name in plan.get("folders", [CHUNKS]):
+    for name in plan_folders(plan):
         (out / name).mkdir(exist_ok=True)
     return manifest, done_chunks(out)
 
@@ -281,7 +285,7 @@ def load(path: str | Path, allow_incomplete: bool = False):
     manifest = read_manifest(path)
     if manifest is None:
         raise ValueError(f"{path}: expected a sweep results folder with {MANIFEST}, found none")
-    if CHUNKS not in manifest["plan"].get("folders", [CHUNKS]):
+    if CHUNKS not in plan_folders(manifest["plan"]):
         raise ValueError(f"{path}: this sweep stored no rows (run.rows = false); its maps and best "
                          f"designs are read by uavland_jax.sweep.load_summary")
     done = done_chunks(path)
@@ -331,6 +335,7 @@ __all__ = [
     "finish",
     "folders",
     "load",
+    "plan_folders",
     "part_name",
     "prepare",
     "read_manifest",

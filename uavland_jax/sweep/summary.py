@@ -39,6 +39,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from uavland_jax.plant import field_names
 from uavland_jax.sweep.config import (
     ConfigError,
     Fixed,
@@ -119,7 +120,7 @@ def resolve_axis(config: SweepConfig, m: MapSpec, name: str, key: str) -> Axis:
             return Axis(name, tuple(float(e) for e in _midpoints(points, log)), log,
                         points=tuple(float(p) for p in points))
         lo, hi = float(points[0]), float(points[-1])
-    elif isinstance(spec, Fixed):
+    elif isinstance(spec, Fixed) or (spec is None and name in field_names()):  # set, or the default plant's
         raise ConfigError(f"{key}.axes: expected swept parameters or result columns, found {name!r}, which is fixed")
     else:
         kind = "a derived parameter" if spec is not None else "not a parameter of this sweep (a result column?)"
@@ -454,12 +455,10 @@ def load_summary(path: str | Path, allow_incomplete: bool = False) -> SweepSumma
                  if tables else pd.DataFrame())
         if not frame.empty:
             frame = storage.with_constants(frame, manifest["plan"])
-            frame = frame.sort_values([b["by"], "design"], ascending=[b["order"] == "min", True], kind="stable")
             keys = ["controller", "model", "level"]
-            frame = frame.groupby(keys, sort=False, observed=True).head(b["k"])
             up = b["order"] == "min"
-            frame = frame.sort_values([*keys, b["by"], "design"], ascending=[True, True, True, up, True],
-                                      kind="stable").reset_index(drop=True)
+            frame = frame.sort_values([*keys, b["by"], "design"], ascending=[True, True, True, up, True], kind="stable")
+            frame = frame.groupby(keys, sort=False, observed=True).head(b["k"]).reset_index(drop=True)
             frame.attrs["by"] = b["by"]
         best = frame
     return SweepSummary(maps, best, {m.name: m for m in definitions})
