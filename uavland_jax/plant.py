@@ -10,20 +10,14 @@ import jax.numpy as jnp
 import numpy as np
 
 # Physical ranges checked at the boundary (`Plant.validate`). Open lower bounds are strict.
-# name: (low, high, low_inclusive)
+# name: (low, high, low_inclusive); grouped by kind of quantity
+_MASS_LIKE = (0.0, 1e3, False)  # kg, kg m^2: positive
+_GAIN = (0.0, 1e4, True)  # attitude stiffness and damping: non-negative
 _RANGES: dict[str, tuple[float, float, bool]] = {
-    "m": (0.0, 1e3, False),
-    "J_xx": (0.0, 1e3, False),
-    "J_yy": (0.0, 1e3, False),
-    "J_zz": (0.0, 1e3, False),
+    **dict.fromkeys(("m", "J_xx", "J_yy", "J_zz"), _MASS_LIKE),
     "l": (0.0, 10.0, True),
     "g": (0.0, 100.0, False),
-    "k_phi": (0.0, 1e4, True),
-    "k_theta": (0.0, 1e4, True),
-    "k_psi": (0.0, 1e4, True),
-    "k_wx": (0.0, 1e4, True),
-    "k_wy": (0.0, 1e4, True),
-    "k_wz": (0.0, 1e4, True),
+    **dict.fromkeys(("k_phi", "k_theta", "k_psi", "k_wx", "k_wy", "k_wz"), _GAIN),
 }
 
 
