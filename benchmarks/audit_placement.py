@@ -45,7 +45,8 @@ def pole_sets(count: int, rng) -> dict[str, dict]:
     re = -rng.uniform(1, 30, (count, 6))
     im = rng.uniform(0, 15, (count, 1))
     dec = np.concatenate([re[:, :1] + 1j * im, re[:, :1] - 1j * im, re[:, 2:] + 0j], axis=1)
-    sets["random"] = {"coupled": {"x": dec[:, 1:], "y": dec[:, 1:]}, "decoupling": {"x": dec, "y": dec}}
+    # coupled x, y have 5 poles: the pair and three real ones (a set closed under conjugation)
+    sets["random"] = {"coupled": {"x": dec[:, :5], "y": dec[:, :5]}, "decoupling": {"x": dec, "y": dec}}
     return sets
 
 
@@ -79,7 +80,7 @@ def audit(plants: ul.Plant, backends: tuple[str, ...], seed: int = 0) -> dict[st
                             reasons = sorted({Reason(int(r)).name for r in np.asarray(pl.reason)[false | wrong]})
                             print(f"{set_name} {controller} {model} {backend} {ax}: {int(false.sum())} false "
                                   f"rejections, {int(wrong.sum())} wrong passes ({reasons}); "
-                                  f"exact errors {err[false | wrong][:3]}")
+                                  f"exact errors {err[false | wrong][:3]}", flush=True)
     return counts
 
 
