@@ -21,6 +21,19 @@ _RANGES: dict[str, tuple[float, float, bool]] = {
 }
 
 
+def with_overrides(name: str, defaults: dict[str, Any], overrides: dict[str, Any]) -> dict[str, jax.Array]:
+    """`defaults` with `overrides` applied, every value a float64 array: the keyword constructors'
+    common step (`Plant.ardrone`, `ShipRAO.frigate`, `Drag.ardrone`, `ArmGains.paper`).
+
+    Raises:
+      ValueError: an override names no field of `name`.
+    """
+    unknown = set(overrides) - set(defaults)
+    if unknown:
+        raise ValueError(f"{name} has no field(s) {sorted(unknown)}; fields are {sorted(defaults)}")
+    return {k: jnp.asarray(v, jnp.float64) for k, v in {**defaults, **overrides}.items()}
+
+
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class Plant:
@@ -70,11 +83,7 @@ class Plant:
             m=0.480, J_xx=0.006, J_yy=0.007, J_zz=0.012, l=0.06, g=9.81,
             k_phi=0.59, k_theta=0.66, k_psi=0.03, k_wx=0.04, k_wy=0.05, k_wz=0.03,
         )
-        unknown = set(overrides) - set(values)
-        if unknown:
-            raise ValueError(f"Plant has no field(s) {sorted(unknown)}; fields are {field_names()}")
-        values.update(overrides)
-        return cls.from_dict(values)
+        return cls.from_dict(with_overrides("Plant", values, overrides))
 
     @classmethod
     def from_dict(cls, values: dict[str, Any], validate: bool = True) -> Plant:

@@ -25,7 +25,7 @@ from uavland_jax.arm.model import Q_HOME
 from uavland_jax.controllers import CONTROLLERS, GAIN_NAMES
 from uavland_jax.laws import attitude_torque, output_index, state_index
 from uavland_jax.paper import REFERENCE_GAINS
-from uavland_jax.plant import Plant
+from uavland_jax.plant import Plant, with_overrides
 
 
 @jax.tree_util.register_dataclass
@@ -61,8 +61,7 @@ class ArmGains:
         """(k_EE, k_wEE) = (12, 7) from Section IV; lam = 1e-3, k_n = 20, d_n = 5, payload = 1
         (this project's choices)."""
         values = dict(k_EE=12.0, k_wEE=7.0, lam=1e-3, k_n=20.0, d_n=5.0, q_home=Q_HOME, payload=1.0)
-        values.update(overrides)
-        return cls(**{k: jnp.asarray(v, jnp.float64) for k, v in values.items()})
+        return cls(**with_overrides("ArmGains", values, overrides))
 
 
 @jax.tree_util.register_dataclass

@@ -58,6 +58,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from uavland_jax.plant import with_overrides
+
 G_SEA = 9.81  # m/s^2, deep-water dispersion k = w^2 / g
 
 
@@ -93,8 +95,7 @@ class ShipRAO:
         """The generic frigate-size defaults of the module docstring; keywords override fields."""
         values = dict(T_heave=5.0, zeta_heave=0.25, T_roll=11.0, zeta_roll=0.07, T_pitch=5.0, zeta_pitch=0.25,
                       L=125.0, B=15.0)
-        _update(values, overrides, "ShipRAO")
-        return cls(**{k: jnp.asarray(v, jnp.float64) for k, v in values.items()})
+        return cls(**with_overrides("ShipRAO", values, overrides))
 
 
 @jax.tree_util.register_dataclass
@@ -228,13 +229,6 @@ def motion(w: jax.Array, a: jax.Array, eps: jax.Array, G: jax.Array, t: jax.Arra
     qd = -(a * w * s) @ Gr - (a * w * c) @ Gi
     qdd = -((a * w**2 * c) @ Gr - (a * w**2 * s) @ Gi)
     return q, qd, qdd
-
-
-def _update(values: dict, overrides: dict, name: str) -> None:
-    unknown = set(overrides) - set(values)
-    if unknown:
-        raise ValueError(f"{name} has no field(s) {sorted(unknown)}; fields are {sorted(values)}")
-    values.update(overrides)
 
 
 __all__ = ["G_SEA", "SeaState", "ShipRAO", "box_factors", "components", "elevation", "jonswap", "motion",

@@ -53,6 +53,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from uavland_jax import hinge
+from uavland_jax.plant import with_overrides
 
 V_MIN = 1.0  # m/s: convection speed floor of the frozen-field hypothesis (no Dryden at U = 0)
 FT = 0.3048  # m per ft
@@ -81,11 +82,7 @@ class Drag:
     def ardrone(cls, **overrides: Any) -> Drag:
         """The assumed AR.Drone 2.0 defaults of the module docstring."""
         values = dict(rho=1.225, CdA=(0.04, 0.04, 0.09), c_lin=(0.0, 0.0, 0.0), r_cp=(0.0, 0.0, 0.02))
-        unknown = set(overrides) - set(values)
-        if unknown:
-            raise ValueError(f"Drag has no field(s) {sorted(unknown)}; fields are {sorted(values)}")
-        values.update(overrides)
-        return cls(**{k: jnp.asarray(v, jnp.float64) for k, v in values.items()})
+        return cls(**with_overrides("Drag", values, overrides))
 
 
 @jax.tree_util.register_dataclass
