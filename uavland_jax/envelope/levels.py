@@ -1,0 +1,233 @@
+"""Envelope rollouts: one episode of a level in an environment, judged by a `Criterion` on the device.
+
+A level enters through an adapter, `prepare(plant, K, scenario, controller, environment, sim,
+augment, observer) -> Prepared`: its `episode.Level`, start state, route, step settings and a
+`signals` function that names, for each step, what the criterion needs and only the level knows
+(the attitude-torque demand and its limit, the UAV's velocity relative to the deck). `ADAPTERS`
+maps level names to adapters; the hinge level (`environment.hinge_level`) is built in. A further
+level (the MJX arm in an environment) plugs in by adding its adapter: the criterion, the
+wrapper and the summaries are level-free.
+
+`wrap` turns a level into one that also emits, as `episode.Applied.peaks` (so the episode gates
+them by its metrics window, start to end event): the peak torque fraction, the running count of
+saturated steps per axis, the relative speed at the completing step, and, per user limit, the
+first time it is broken, encoded as T_big - t (the episode's peaks are running maxima from 0;
+T_big exceeds the horizon, so 0 means never). `rollout_judged` runs it and `criterion.judge`
+decides; `evaluate_seeds` is its jitted batch over seeds (the entry point for robust tuning).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from uavland_jax import episode, hinge
+from uavland_jax.envelope.criterion import LIMIT_FIELDS, Criterion, Verdict, judge
+from uavland_jax.environment.hinge_level import Augment, ObserverGains, environment_level
+from uavland_jax.environment.limits import ARDRONE_TORQUE_MAX
+from uavland_jax.environment.model import Environment
+from uavland_jax.plant import Plant
+from uavland_jax.rollout import Sim, _check_controller, _resolve, hinge_path
+from uavland_jax.scenario import Scenario
+
+
+class Signals(NamedTuple):
+    """What the criterion needs of one step that only the level knows.
+
+    Attributes:
+      torque_demand: (3,) [N m] attitude torque demanded (before saturation), at the step start.
+      torque_max: (3,) [N m] its limit per body axis.
+      v_rel: (3,) [m/s] UAV (CM) velocity relative to the deck point, after the step.
+    """
+
+    torque_demand: Any
+    torque_max: Any
+    v_rel: Any
+
+
+class Prepared(NamedTuple):
+    """A level ready for `episode.run` (module docstring): `signals(x, x1, t1, applied) -> Signals`
+    for the step from x to x1 ending at t1 [s]."""
+
+    level: episode.Level
+    x0: Any
+    path: episode.Route
+    signals: Callable[[Any, Any, Any, episode.Applied], Signals]
+    tol: Any
+    timeout: Any
+    dt: Any
+    n_steps: int
+    limits: episode.Limits
+    order: str
+    horizon: float  # [s] n_steps * dt, static
+
+
+def prepare_hinge(plant: Plant, K: dict[str, jax.Array], scenario: Scenario, controller: str,
+                  environment: Environment, sim: Sim, augment: Augment, observer: ObserverGains) -> Prepared:
+    """The hinge level in an environment (`environment.hinge_level`), as `rollout_env` builds it."""
+    dtype = jnp.dtype(sim.dtype)
+    cast = lambda t: jax.tree.map(  # noqa: E731
+        lambda a: jnp.asarray(a, dtype) if jnp.issubdtype(jnp.asarray(a).dtype, jnp.floating) else a, t)
+    plant, K, scenario, env, obs = cast(plant), cast(K), cast(scenario), cast(environment), cast(observer)
+    track_ee = controller == "model_free"
+    x0 = hinge.hover_state(plant, scenario.r0, scenario.euler0, dtype=dtype)
+    path = hinge_path(plant, scenario, track_ee, x0)
+    dt = jnp.asarray(sim.dt, dtype)
+    level, (deck_point, init) = environment_level(plant, K, controller, path.starts[0], dt, env, augment, obs, x0.p)
+    if deck_point is not None:
+        x0 = x0._replace(v=x0.v + deck_point(jnp.zeros((), dtype)).d_dot)  # at rest on the deck
+    torque_max = env.limits.torque_max if env.limits is not None else jnp.asarray(ARDRONE_TORQUE_MAX, dtype)
+
+    def signals(s: Any, s1: Any, t1: Any, ap: episode.Applied) -> Signals:
+        x, x1 = s.loop.x, s1.loop.x
+        demand = hinge.attitude_torque(plant, hinge.euler_zyx(x.q), x.w) + ap.dtau
+        v_deck = deck_point(t1).d_dot if deck_point is not None else jnp.zeros(3, dtype)
+        return Signals(demand, torque_max, hinge.cm_velocity(plant, x1) - v_deck)
+
+    return Prepared(level=level, x0=init(x0), path=path, signals=signals, tol=scenario.tol, timeout=scenario.timeout,
+                    dt=dt, n_steps=sim.n_steps(scenario), limits=sim.limits, order="after",
+                    horizon=sim.n_steps(scenario) * float(sim.dt))
+
+
+ADAPTERS: dict[str, Callable[..., Prepared]] = {"hinge": prepare_hinge}
+"""Level name -> adapter (module docstring). The MJX level is not registered yet."""
+
+
+class _Wrapped(NamedTuple):
+    inner: Any
+    tick: jax.Array
+    sat_count: jax.Array  # (3,) saturated steps per axis since the start
+
+
+_KEYS = ("_torque_frac", "_sat_count", "_rel_speed", "_breach")
+
+
+def wrap(p: Prepared, criterion: Criterion) -> tuple[episode.Level, Any, float]:
+    """The level of `p` emitting the criterion's signals as peaks (module docstring).
+
+    Returns (level, its start state, T_big [s]).
+    """
+    dtype = jnp.result_type(p.path.targets)
+    dt = p.dt
+    t_big = p.horizon + 1.0
+    limit = criterion.stacked().astype(dtype)
+    S = p.path.targets.shape[0]
+
+    def observe(s: _Wrapped) -> episode.Observation:
+        return p.level.observe(s.inner)
+
+    def act(s: _Wrapped, obs: episode.Observation, target: Any, inputs: Any) -> tuple[_Wrapped, episode.Applied]:
+        x1, ap = p.level.act(s.inner, obs, target, inputs)
+        t1 = (s.tick + 1).astype(dtype) * dt
+        sig = p.signals(s.inner, x1, t1, ap)
+        count = s.sat_count + (jnp.abs(sig.torque_demand) > sig.torque_max).astype(dtype)
+        obs1 = p.level.observe(x1)  # what the episode checks after the step (order "after")
+        k = jnp.argmin(jnp.sum((p.path.targets - target) ** 2, axis=-1))
+        dev = episode.segment_distance(obs1.r, p.path.starts[k], target)
+        completing = (k == S - 1) & (jnp.linalg.norm(obs1.r - target) < p.tol)
+        v_rel = jnp.linalg.norm(sig.v_rel)
+        frac = jnp.max(jnp.abs(sig.torque_demand) / sig.torque_max)
+        now = jnp.stack([jnp.degrees(obs1.tilt), dev, frac, jnp.max(count) * dt, jnp.where(completing, v_rel, 0.0)])
+        breached = (now > limit).at[4].set(completing & (v_rel > limit[4]))
+        peaks = {**ap.peaks, "_torque_frac": frac, "_sat_count": count,
+                 "_rel_speed": jnp.where(completing, v_rel, 0.0), "_breach": jnp.where(breached, t_big - t1, 0.0)}
+        return _Wrapped(x1, s.tick + 1, count), ap._replace(peaks=peaks)
+
+    x0 = _Wrapped(p.x0, jnp.zeros((), jnp.int32), jnp.zeros(3, dtype))
+    return episode.Level(observe=observe, act=act), x0, t_big
+
+
+def _rollout_judged(plant: Plant, K: dict[str, jax.Array], scenario: Scenario, controller: str,
+                    environment: Environment, criterion: Criterion, sim: Sim, augment: Augment,
+                    observer: ObserverGains, level: str = "hinge") -> Verdict:
+    p = ADAPTERS[level](plant, K, scenario, controller, environment, sim, augment, observer)
+    lvl, x0, t_big = wrap(p, criterion)
+    out, _ = episode.run(lvl, x0, p.path, p.tol, p.timeout, n_steps=p.n_steps, dt=p.dt, limits=p.limits,
+                         order=p.order)
+    m, pk = out.metrics, out.peaks
+    completed = m.status == episode.COMPLETED
+    torque_frac = pk["_torque_frac"]
+    sat_time = jnp.max(pk["_sat_count"]) * p.dt
+    rel_speed = jnp.where(completed, pk["_rel_speed"], jnp.nan)
+    t_breach = jnp.where(pk["_breach"] > 0, t_big - pk["_breach"], jnp.inf)
+    metrics = jnp.stack([m.peak_tilt, m.max_path_dev, torque_frac, sat_time, rel_speed])
+    success, reason, t_fail = judge(m.status, m.t_end, metrics, t_breach, criterion)
+    zero = jnp.zeros((), m.t_end.dtype)
+    return Verdict(success=success, reason=reason, t_fail=t_fail, status=m.status, t_complete=m.t_complete,
+                   t_end=m.t_end, peak_tilt=m.peak_tilt, max_path_dev=m.max_path_dev, torque_frac=torque_frac,
+                   sat_time=sat_time, rel_speed=rel_speed, mse_pos=m.mse_pos, mse_att=m.mse_att, peak_acc=m.peak_acc,
+                   peak_excursion=pk.get("peak_excursion", zero), peak_wind_force=pk.get("peak_wind_force", zero))
+
+
+_STATIC = ("controller", "sim", "augment", "level")
+rollout_judged_jit = jax.jit(_rollout_judged, static_argnames=_STATIC)
+
+
+def rollout_judged(plant: Plant, K: dict[str, jax.Array], scenario: Scenario, controller: str,
+                   environment: Environment, criterion: Criterion, sim: Sim | None = None,
+                   augment: Augment = Augment(), observer: ObserverGains | None = None,
+                   level: str = "hinge") -> Verdict:
+    """One rollout in an environment, judged by `criterion` (module docstring).
+
+    Args:
+      plant: one UAV (scalar fields). K: axis -> gain (p, n), u = -K xi (`controllers.design`).
+      scenario: one `Scenario`. controller: "model_free", "coupled" or "decoupling" (static).
+      environment: one `Environment` (its `seed` picks the realisation).
+      criterion: the limits (`Criterion`). sim: static settings (`rollout.Sim`; `record` is ignored).
+      augment: base-motion compensation / observer (static). observer: its gains.
+      level: a key of `ADAPTERS` (static).
+
+    Returns:
+      `Verdict` (scalars). Jit- and vmap-compatible (`rollout_judged_jit`).
+    """
+    _check_controller(controller)
+    if level not in ADAPTERS:
+        raise ValueError(f"level: expected one of {sorted(ADAPTERS)}, found {level!r}")
+    sim = dataclasses.replace(_resolve(Sim() if sim is None else sim, scenario), record=False)
+    observer = ObserverGains.default() if observer is None else observer
+    return rollout_judged_jit(plant, K, scenario, controller, environment, criterion, sim, augment, observer, level)
+
+
+def _evaluate_seeds(plant, K, scenario, controller, environment, seeds, criterion, sim, augment, observer, level):
+    def one(seed):
+        return _rollout_judged(plant, K, scenario, controller, environment.replace(seed=seed), criterion, sim,
+                               augment, observer, level)
+
+    return jax.vmap(one)(seeds)
+
+
+evaluate_seeds_jit = jax.jit(_evaluate_seeds, static_argnames=_STATIC)
+
+
+def evaluate_seeds(plant: Plant, K: dict[str, jax.Array], scenario: Scenario, controller: str,
+                   environment: Environment, seeds: Any, criterion: Criterion | None = None,
+                   sim: Sim | None = None, augment: Augment = Augment(), observer: ObserverGains | None = None,
+                   level: str = "hinge") -> Verdict:
+    """The criterion and metrics of one design over a batch of seeds (common random numbers).
+
+    The same seeds give the same deck motion, turbulence and sensor noise for every controller,
+    variant and design (the disturbances depend on the environment and the seed only), so two
+    designs evaluated on one seed array are compared on identical conditions. Differentiable in
+    `K`, `plant` and `observer` where the metrics are (the verdict's booleans are not): robust
+    tuning may take `Verdict` fields (means, quantiles, CVaR over the seed axis) as its objective.
+
+    Args:
+      as `rollout_judged`; seeds: (N,) int32 realisations; criterion: default no limits.
+
+    Returns:
+      `Verdict` with a leading axis N.
+    """
+    _check_controller(controller)
+    sim = dataclasses.replace(_resolve(Sim() if sim is None else sim, scenario), record=False)
+    observer = ObserverGains.default() if observer is None else observer
+    criterion = Criterion() if criterion is None else criterion
+    return evaluate_seeds_jit(plant, K, scenario, controller, environment, jnp.asarray(seeds, jnp.int32), criterion,
+                              sim, augment, observer, level)
+
+
+__all__ = ["ADAPTERS", "LIMIT_FIELDS", "Prepared", "Signals", "evaluate_seeds", "evaluate_seeds_jit",
+           "prepare_hinge", "rollout_judged", "rollout_judged_jit", "wrap"]
