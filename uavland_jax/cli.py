@@ -79,6 +79,7 @@ def out_path(out: str | None, option: str = "--out") -> str | None:
 OWN_FILES = {
     "report": ("index.html", "*.png"),
     "paper": ("comparison.md", "comparison.parquet", "timeseries.parquet", "fig_*.png"),
+    "envelope": ("manifest.json", "cells.parquet", "compare.parquet", "rows.parquet", "worst.parquet"),
 }
 
 
@@ -421,6 +422,48 @@ def tune(
     folder = out or f"results/{cfg.name}"
     typer.echo(format_evaluation(tune_config(cfg, folder, log=typer.echo)))
     typer.echo(f"wrote {folder}")
+
+
+@app.command()
+@guarded
+def envelope(
+    config: str = typer.Argument(None, help="envelope config (TOML), see sweeps/envelope_*.toml"),
+    out: str = typer.Option(None, "--out", help="results folder (default results/<name>)"),
+    report: str = typer.Option(None, "--report", help="where the HTML report goes (default <out>/report)"),
+    no_report: bool = typer.Option(False, "--no-report", help="write the results only"),
+    report_only: bool = typer.Option(False, "--report-only", help="draw the report from the stored results in "
+                                                                   "--out; compute nothing"),
+    force: bool = typer.Option(False, "--force", help="write into a folder holding other files"),
+) -> None:
+    """Operability envelopes: Monte Carlo landings over sea-state and wind grids, judged by a landing
+    criterion and reduced per cell on the device (`uavland_jax.envelope.run_envelope`)."""
+    import sys
+
+    from uavland_jax.envelope import load_config as load_envelope_config
+    from uavland_jax.envelope import run_envelope
+    from uavland_jax.errors import ConfigError
+
+    out = out_path(out)
+    report = out_path(report, "--report")
+    if report_only:
+        if out is None:
+            raise typer.BadParameter("expected --out RESULTS_DIR with --report-only", param_hint="--report-only")
+    else:
+        if config is None:
+            raise typer.BadParameter("expected an envelope config (TOML)", param_hint="CONFIG")
+        try:
+            cfg = load_envelope_config(config)
+        except ConfigError as err:
+            raise _fail(str(err)) from None
+        out = out or f"results/{cfg.name}"
+        ensure_output(out, "envelope", force)
+        run_envelope(cfg, out, base_dir=Path(config).parent, command="uavland " + " ".join(sys.argv[1:]),
+                     log=typer.echo)
+    if not no_report:
+        from uavland_jax.report.envelope import write_envelope_report
+
+        page = write_envelope_report(out, report or os.path.join(out, "report"), log=typer.echo)
+        typer.echo(f"wrote {page}")
 
 
 def main() -> None:
