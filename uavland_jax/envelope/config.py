@@ -42,7 +42,7 @@
 Axes (`AXES`): `Hs` [m], `Tp` [s], `gamma`, `heading_deg` [deg] of `environment.deck.sea`;
 `wind_speed` [m/s], `wind_direction_deg` [deg, towards], `turbulence_intensity` (sigma =
 TI x U x the base table's sigma / sigma_u, or (1, 1, 1) without base turbulence), `gust_amplitude`
-[m/s] (the first gust's magnitude along its base direction, or along the mean wind),
+[m/s] (the first gust's magnitude, horizontal along the cell's mean wind direction),
 `gust_length` [m], `gust_onset` [s] of `environment.wind`. A case is "controller/variant".
 """
 
@@ -263,18 +263,16 @@ def _wind_cell(wind, cell: dict[str, float]):
     if "wind_direction_deg" in cell:
         w["direction"] = jnp.asarray(direction, jnp.float64)
     if "turbulence_intensity" in cell:
-        sigma = np.asarray(wind.sigma, np.float64)
+        sigma = np.array(wind.sigma, np.float64)
         ratio = sigma / sigma[0] if sigma[0] > 0 else np.ones(3)
         w["sigma"] = jnp.asarray(cell["turbulence_intensity"] * speed * ratio)
     if any(k in cell for k in ("gust_amplitude", "gust_length", "gust_onset")):
-        amp = np.asarray(wind.gust_amplitude, np.float64).reshape(-1, 3)
-        glen = np.asarray(wind.gust_length, np.float64).reshape(-1)
-        gon = np.asarray(wind.gust_onset, np.float64).reshape(-1)
+        amp = np.array(wind.gust_amplitude, np.float64).reshape(-1, 3)  # copies: jax arrays are read-only
+        glen = np.array(wind.gust_length, np.float64).reshape(-1)
+        gon = np.array(wind.gust_onset, np.float64).reshape(-1)
         if len(glen) == 0:  # no gust in the base table: one along the mean wind
             amp, glen, gon = np.zeros((1, 3)), np.array([40.0]), np.array([10.0])
-        a0 = amp[0]
-        norm = np.linalg.norm(a0)
-        unit = a0 / norm if norm > 0 else np.array([math.cos(direction), math.sin(direction), 0.0])
+        unit = np.array([math.cos(direction), math.sin(direction), 0.0])  # along the cell's mean wind
         if "gust_amplitude" in cell:
             amp[0] = cell["gust_amplitude"] * unit
         if "gust_length" in cell:
