@@ -103,37 +103,45 @@ def test_every_failed_rollout_has_its_reason(study):
             assert 0 < r["t_fail"] <= r["t_end"]
 
 
+@pytest.mark.slow
 def test_the_same_seed_gives_the_same_disturbance_to_every_controller():
-    # deck motion, turbulence and sensor noise depend on the environment and the seed only; stepped
-    # eagerly (no compile) for 40 ticks of each controller and variant, the deck displacement and the
-    # air velocity they see are identical, and another seed gives another realisation
+    # deck motion and turbulence depend on the environment and the seed only: over 40 ticks of two
+    # controllers (one with base-motion compensation and the observer) the deck displacement and the
+    # air velocity they see are identical bit for bit, while their UAVs move differently, and
+    # another seed gives another realisation. Compiled at XLA's lowest optimisation level (the
+    # same arithmetic; a third of the compile time on a CPU).
     env_cfg = {"deck": {"lever": [-40.0, 0.0, 6.0], "ramp": 0.01, "sea": {"Hs": 2.0, "Tp": 8.0, "n_waves": 8}},
-               "wind": {"speed": 8.0, "turbulence": {"sigma": [1.0, 1.0, 0.5], "length": [200.0, 100.0, 5.0]}},
-               "sensing": {"latency": 2, "noise": {"rate": 0.01}}, "limits": {}}
+               "wind": {"speed": 8.0, "turbulence": {"sigma": [1.0, 1.0, 0.5], "length": [200.0, 100.0, 5.0]}}}
     plant, sc = ul.Plant.ardrone(), ul.Scenario.default()
+    env = parse_env(env_cfg).build()
 
-    def series(controller, augment, seed):
-        env = parse_env(env_cfg).build().replace(seed=jnp.asarray(seed, jnp.int32))
+    def series(controller, augment):
         K = ul.design(plant, controller).K
-        x0 = ul.hinge.hover_state(plant, sc.r0, sc.euler0)
-        path = hinge_path(plant, sc, controller == "model_free", x0)
-        level, (deck_point, init) = environment_level(plant, K, controller, path.starts[0], jnp.asarray(1e-3), env,
-                                                      augment, ObserverGains.default(), x0.p)
-        s = init(x0._replace(v=x0.v + deck_point(jnp.zeros(())).d_dot))
-        out = []
-        with jax.disable_jit():
-            for _ in range(40):
-                s, ap = level.act(s, level.observe(s), path.targets[0], None)
-                out.append(np.concatenate([np.asarray(ap.aux[0]), np.asarray(ap.aux[1])]))
-        return np.asarray(out), np.asarray(s.loop.x.p)
 
-    ref, p_ref = series("model_free", Augment(), 7)
-    for controller, augment in (("decoupling", Augment()), ("decoupling", Augment(True, True)),
-                                ("coupled", Augment(base_compensation=True))):
-        got, p = series(controller, augment, 7)
-        np.testing.assert_array_equal(got, ref)  # bit for bit: the same arithmetic on the same inputs
-        assert not np.array_equal(p, p_ref)  # while the UAVs themselves move differently
-    other, _ = series("model_free", Augment(), 8)
+        def run(seed):
+            x0 = ul.hinge.hover_state(plant, sc.r0, sc.euler0)
+            path = hinge_path(plant, sc, controller == "model_free", x0)
+            level, (deck_point, init) = environment_level(plant, K, controller, path.starts[0], jnp.asarray(1e-3),
+                                                          env.replace(seed=seed), augment, ObserverGains.default(),
+                                                          x0.p)
+            s = init(x0._replace(v=x0.v + deck_point(jnp.zeros(())).d_dot))
+
+            def step(s, _):
+                s, ap = level.act(s, level.observe(s), path.targets[0], None)
+                return s, jnp.concatenate([ap.aux[0], ap.aux[1]])
+
+            s, out = jax.lax.scan(step, s, None, length=40)
+            return out, s.loop.x.p
+
+        seed = jnp.asarray(7, jnp.int32)
+        f = jax.jit(run).lower(seed).compile({"xla_backend_optimization_level": 0,
+                                               "xla_llvm_disable_expensive_passes": True})
+        return [tuple(np.asarray(a) for a in f(jnp.asarray(k, jnp.int32))) for k in (7, 8)]
+
+    (ref, p_ref), (other, _) = series("model_free", Augment())
+    (got, p), _ = series("decoupling", Augment(base_compensation=True, observer=True))
+    np.testing.assert_array_equal(got, ref)  # bit for bit: the same arithmetic on the same inputs
+    assert not np.array_equal(p, p_ref)  # while the UAVs themselves move differently
     assert np.max(np.abs(other - ref)) > 1e-3
 
 

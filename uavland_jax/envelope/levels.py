@@ -169,7 +169,7 @@ rollout_judged_jit = jax.jit(_rollout_judged, static_argnames=_STATIC)
 
 def rollout_judged(plant: Plant, K: dict[str, jax.Array], scenario: Scenario, controller: str,
                    environment: Environment, criterion: Criterion, sim: Sim | None = None,
-                   augment: Augment = Augment(), observer: ObserverGains | None = None,
+                   augment: Augment | None = None, observer: ObserverGains | None = None,
                    level: str = "hinge") -> Verdict:
     """One rollout in an environment, judged by `criterion` (module docstring).
 
@@ -178,7 +178,7 @@ def rollout_judged(plant: Plant, K: dict[str, jax.Array], scenario: Scenario, co
       scenario: one `Scenario`. controller: "model_free", "coupled" or "decoupling" (static).
       environment: one `Environment` (its `seed` picks the realisation).
       criterion: the limits (`Criterion`). sim: static settings (`rollout.Sim`; `record` is ignored).
-      augment: base-motion compensation / observer (static). observer: its gains.
+      augment: base-motion compensation / observer (static; default as printed). observer: its gains.
       level: a key of `ADAPTERS` (static).
 
     Returns:
@@ -189,6 +189,7 @@ def rollout_judged(plant: Plant, K: dict[str, jax.Array], scenario: Scenario, co
         raise ValueError(f"level: expected one of {sorted(ADAPTERS)}, found {level!r}")
     sim = dataclasses.replace(_resolve(Sim() if sim is None else sim, scenario), record=False)
     observer = ObserverGains.default() if observer is None else observer
+    augment = Augment() if augment is None else augment
     return rollout_judged_jit(plant, K, scenario, controller, environment, criterion, sim, augment, observer, level)
 
 
@@ -205,7 +206,7 @@ evaluate_seeds_jit = jax.jit(_evaluate_seeds, static_argnames=_STATIC)
 
 def evaluate_seeds(plant: Plant, K: dict[str, jax.Array], scenario: Scenario, controller: str,
                    environment: Environment, seeds: Any, criterion: Criterion | None = None,
-                   sim: Sim | None = None, augment: Augment = Augment(), observer: ObserverGains | None = None,
+                   sim: Sim | None = None, augment: Augment | None = None, observer: ObserverGains | None = None,
                    level: str = "hinge") -> Verdict:
     """The criterion and metrics of one design over a batch of seeds (common random numbers).
 
@@ -225,6 +226,7 @@ def evaluate_seeds(plant: Plant, K: dict[str, jax.Array], scenario: Scenario, co
     sim = dataclasses.replace(_resolve(Sim() if sim is None else sim, scenario), record=False)
     observer = ObserverGains.default() if observer is None else observer
     criterion = Criterion() if criterion is None else criterion
+    augment = Augment() if augment is None else augment
     return evaluate_seeds_jit(plant, K, scenario, controller, environment, jnp.asarray(seeds, jnp.int32), criterion,
                               sim, augment, observer, level)
 

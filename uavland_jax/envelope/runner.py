@@ -16,10 +16,12 @@ Written into `out`:
 | file             | rows                                  | columns                                       |
 | ---------------- | ------------------------------------- | --------------------------------------------- |
 | manifest.json    |                                       | config, axes, cases, sizes, machine, timings  |
-| cells.parquet    | case x cell                           | axes, n, k, p, wilson_lo/hi, cp_lo/hi, n_<reason>, dominant, worst_seed, mean_/q<pct>_<metric> |
+| cells.parquet    | case x cell                           | axes, n, k, p, wilson_lo/hi, cp_lo/hi, n_<reason>,  |
+|                  |                                       | dominant, worst_seed, mean_ / q<pct>_<metric>       |
 | compare.parquet  | (case != reference) x cell            | axes, a, b, c, d, p_case, p_ref, diff, diff_lo, diff_hi |
 | rows.parquet     | case x cell x seed (`output.rows`)    | every `Verdict` field                         |
-| worst.parquet    | the worst seed of the worst cell per case in `report.worst` | time series (`environment.paper.env_series_frame`) |
+| worst.parquet    | worst seed of the worst cell per case | time series (`environment.paper.env_series_frame`) |
+|                  | of `report.worst`                     |                                               |
 """
 
 from __future__ import annotations
@@ -102,7 +104,10 @@ def _commit() -> str:
         here = Path(__file__).resolve().parent
         out = subprocess.run(["git", "-C", str(here), "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
                              timeout=10)
-        return out.stdout.strip() or "unknown"
+        commit = out.stdout.strip() or "unknown"
+        dirty = subprocess.run(["git", "-C", str(here.parent), "status", "--porcelain", "--", "."],
+                               capture_output=True, text=True, timeout=10).stdout.strip()
+        return commit + ("+uncommitted changes" if dirty else "")
     except (OSError, subprocess.SubprocessError):
         return "unknown"
 
@@ -113,6 +118,7 @@ def run_envelope(cfg: EnvelopeConfig, out: str | Path, base_dir: str | Path = ".
     """Run the study of `cfg` and write its files into `out` (module docstring); return the manifest."""
     log = log or (lambda s: None)
     t0 = time.perf_counter()
+    commit = _commit()  # of the code that computes, before anything else can change the checkout
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     plant = Plant.ardrone() if plant is None else plant
@@ -143,7 +149,7 @@ def run_envelope(cfg: EnvelopeConfig, out: str | Path, base_dir: str | Path = ".
     for start in range(0, n_cells, per_chunk):
         stop = min(start + per_chunk, n_cells)
         idx = np.minimum(np.arange(start, start + per_chunk), n_cells - 1)  # the last chunk repeats its last cell
-        chunk_env = jax.tree.map(lambda a: a[idx], env_cells)
+        chunk_env = jax.tree.map(lambda a, i=idx: a[i], env_cells)
         success = {}
         for case in cases:
             t = time.perf_counter()
@@ -153,7 +159,7 @@ def run_envelope(cfg: EnvelopeConfig, out: str | Path, base_dir: str | Path = ".
             sums[case].append({k: np.asarray(a)[: stop - start] for k, a in s.items()})
             success[case] = ok
             if v is not None:
-                rows[case].append(jax.tree.map(lambda a: np.asarray(a)[: stop - start], v))
+                rows[case].append(jax.tree.map(lambda a, m=stop - start: np.asarray(a)[:m], v))
             log(f"  cells {start}-{stop - 1} {case}: {time.perf_counter() - t:.1f} s")
         for case in pairs:
             pc = pair_counts(success[case], success[ref])
@@ -184,7 +190,7 @@ def run_envelope(cfg: EnvelopeConfig, out: str | Path, base_dir: str | Path = ".
         "criterion": {k: float(np.asarray(getattr(criterion, k))) for k in LIMIT_FIELDS},
         "reasons": REASON_NAMES, "quantiles": list(quantiles), "confidence": cfg.output.level,
         "models": {c: cfg.model_for(c) for c in cfg.controllers},
-        "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"), "commit": _commit(),
+        "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"), "commit": commit,
         "command": command, "machine": machine(), "versions": versions(),
         "timings": {**timings, "summaries_written_s": t_summary, "total_s": time.perf_counter() - t0},
         "files": [f for f in OWN_FILES if (out / f).exists() or f == MANIFEST],
@@ -264,7 +270,7 @@ def _worst_series(cfg: EnvelopeConfig, cells: pd.DataFrame, designs: dict, plant
         row = rows.iloc[0]
         cell, seed = int(row["cell"]), int(row["worst_seed"])
         c, variant = case.split("/", 1)
-        env = jax.tree.map(lambda a: a[cell], env_cells).replace(seed=jnp.asarray(seed, jnp.int32))
+        env = jax.tree.map(lambda a, i=cell: a[i], env_cells).replace(seed=jnp.asarray(seed, jnp.int32))
         t = time.perf_counter()
         traj, _ = rollout_env(plant, designs[c].K, scenario, c, env, dataclasses.replace(sim, record=True),
                               augment_of(variant), observer)
