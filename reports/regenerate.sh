@@ -40,4 +40,11 @@ for name in $TUNES; do
     cp "results/tune/$name/$f" "reports/tune/$name/$f"
   done
 done
+# Operability envelopes (`uavland envelope`; about 7 and 17 min on a shared 2-core x86 CPU). The
+# kept pages also hold the study's manifest.json, cells.parquet and compare.parquet.
+for name in ${ENVELOPES:-"envelope_sea envelope_wind"}; do
+  [ -f "results/$name/manifest.json" ] || $UAVLAND envelope "sweeps/$name.toml" --out "results/$name" --no-report
+  $UAVLAND envelope --report-only --out "results/$name" --report "reports/$name" --force
+  cp "results/$name/manifest.json" "results/$name/cells.parquet" "results/$name/compare.parquet" "reports/$name/"
+done
 $PYTHON -c "from uavland_jax.report import write_index; print(write_index('reports'))"

@@ -59,14 +59,15 @@ def study(tmp_path_factory):
 def test_cells_equal_a_direct_count_on_the_rows(study):
     manifest, cells, _, rows, _ = study
     assert manifest["rollouts"] == len(rows) == len(HS) * SEEDS
+    k = np.asarray([int(rows.loc[rows["cell"] == c, "success"].sum()) for c in cells["cell"]])
+    n = np.asarray([int((rows["cell"] == c).sum()) for c in cells["cell"]])
+    np.testing.assert_array_equal(cells["k"], k)
+    np.testing.assert_array_equal(cells["n"], n)
+    for col, ref in zip(("wilson_lo", "wilson_hi", "cp_lo", "cp_hi"), (*wilson(k, n), *clopper_pearson(k, n)),
+                        strict=True):
+        np.testing.assert_allclose(cells[col], ref, atol=1e-12)
     for _, c in cells.iterrows():
         r = rows[rows["cell"] == c["cell"]]
-        k, n = int(r["success"].sum()), len(r)
-        assert (c["k"], c["n"]) == (k, n)
-        lo, hi = wilson(k, n)
-        cp_lo, cp_hi = clopper_pearson(k, n)
-        assert (c["wilson_lo"], c["wilson_hi"], c["cp_lo"], c["cp_hi"]) == pytest.approx(
-            (float(lo), float(hi), float(cp_lo), float(cp_hi)), abs=1e-12)
         for code, name in REASON_NAMES.items():
             assert c[f"n_{name}"] == int((r["reason"] == code).sum())
         assert c["mean_max_path_dev"] == pytest.approx(r["max_path_dev"].mean(), rel=1e-12)
@@ -152,7 +153,7 @@ def test_pure_scale_premise_heave_only_deck_is_linear_in_Hs():
                                   "sea": {"Hs": Hs, "Tp": 6.0, "n_waves": 16}}}).build()
         at = deck_mod.prepare(env.deck, env.replace(seed=jnp.asarray(3, jnp.int32)).keys()["sea"], env.ramp)
         t = jnp.linspace(0.0, 3.0, 31)
-        return np.asarray(jax.vmap(lambda tt: deck_mod.point_motion(at(tt), env.deck.lever).d_ddot)(t))
+        return np.asarray(jax.jit(jax.vmap(lambda tt: deck_mod.point_motion(at(tt), env.deck.lever).d_ddot))(t))
 
     a1, a2 = accel(1.0), accel(2.0)
     np.testing.assert_allclose(a2, 2.0 * a1, rtol=1e-12, atol=1e-15)

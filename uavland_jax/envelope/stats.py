@@ -50,14 +50,18 @@ def wilson(k, n, level: float = 0.95) -> tuple[np.ndarray, np.ndarray]:
 
 def beta_quantile(q, a, b, iterations: int = 60) -> np.ndarray:
     """x with I_x(a, b) = q (the Beta(a, b) quantile), by bisection of `jax.scipy.special.betainc`."""
-    import jax
     import jax.numpy as jnp
-    from jax.scipy.special import betainc
 
     # float64 where x64 is on (the package's default, `uavland_jax.runtime`), else float32 (~1e-7)
     q, a, b = (jnp.asarray(np.asarray(v, np.float64)) for v in (q, a, b))
     q, a, b = jnp.broadcast_arrays(q, a, b)
-    lo, hi = jnp.zeros_like(q), jnp.ones_like(q)
+    return np.asarray(_bisect(q, a, b, iterations), np.float64)
+
+
+def _bisect_impl(q, a, b, iterations):
+    import jax
+    import jax.numpy as jnp
+    from jax.scipy.special import betainc
 
     def body(_, bounds):
         lo, hi = bounds
@@ -65,8 +69,21 @@ def beta_quantile(q, a, b, iterations: int = 60) -> np.ndarray:
         below = betainc(a, b, mid) < q
         return jnp.where(below, mid, lo), jnp.where(below, hi, mid)
 
-    lo, hi = jax.lax.fori_loop(0, iterations, body, (lo, hi))
-    return np.asarray(0.5 * (lo + hi), np.float64)
+    lo, hi = jax.lax.fori_loop(0, iterations, body, (jnp.zeros_like(q), jnp.ones_like(q)))
+    return 0.5 * (lo + hi)
+
+
+def _bisect(q, a, b, iterations):
+    """The jitted bisection (one compile per shape, cached)."""
+    import jax
+
+    global _BISECT_JIT
+    if _BISECT_JIT is None:
+        _BISECT_JIT = jax.jit(_bisect_impl, static_argnums=3)
+    return _BISECT_JIT(q, a, b, iterations)
+
+
+_BISECT_JIT = None
 
 
 def clopper_pearson(k, n, level: float = 0.95) -> tuple[np.ndarray, np.ndarray]:
