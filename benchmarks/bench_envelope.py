@@ -5,7 +5,8 @@ A sea-state envelope (Hs x Tp grid of --cells cells, the `environments/moderate.
 and limits, with wind and sensing off unless --wind / --sensing), one controller and variant,
 rollouts of --t-max s at 1 kHz, --rollouts in all (seeds per cell = rollouts / cells), no rows.
 Each run is timed end to end (config to parquet written, compiling included) and, with --repeat
-2, again with the program taken from a persistent compile cache (a warm run). The design target:
+2, again with the programs read from a persistent compile cache (a warm run; `cache_files`
+counts its entries: 0 means nothing was cached and the second run compiled again). The design target:
 1e6 rollouts of 20 s in under 60 s on one GPU. One JSON line per run. On a GPU:
 
   python benchmarks/bench_envelope.py --rollouts 1000000 --cells 100 --t-max 20 --repeat 2
@@ -18,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import tempfile
 import time
 
@@ -82,7 +84,7 @@ def main() -> None:
                 "end_to_end_s": round(wall, 3), "summaries_written_s": round(m["timings"]["summaries_written_s"], 3),
                 "rollouts_per_s": round(m["rollouts"] / wall, 1),
                 "steps_per_s": float(f"{m['rollouts'] * steps / wall:.4g}"),
-                "commit": m["commit"]}), flush=True)
+                "cache_files": len(os.listdir(cache)), "commit": m["commit"]}), flush=True)
 
 
 if __name__ == "__main__":
