@@ -5,8 +5,8 @@ so the first breach time of every limit is known exactly (a numpy loop over the 
 import jax.numpy as jnp
 import numpy as np
 import pytest
-
 from helpers import mover_level
+
 from uavland_jax import episode
 from uavland_jax.envelope import ADAPTERS, Criterion, Prepared, Reason, Signals, rollout_judged
 from uavland_jax.plant import Plant

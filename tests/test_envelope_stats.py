@@ -7,7 +7,16 @@ import numpy as np
 import pytest
 from scipy.stats import beta, norm
 
-from uavland_jax.envelope import Criterion, Reason, Verdict, cell_summary, clopper_pearson, judge, newcombe_paired, wilson
+from uavland_jax.envelope import (
+    Criterion,
+    Reason,
+    Verdict,
+    cell_summary,
+    clopper_pearson,
+    judge,
+    newcombe_paired,
+    wilson,
+)
 from uavland_jax.envelope.criterion import LIMIT_METRICS
 
 K = np.array([0, 1, 3, 10, 19, 20, 0, 7, 50])
