@@ -71,16 +71,29 @@ l = 0.06 m, with the base on the far side so that the default moves (+0.4 x, +0.
 0.29 to 0.68 m from the shoulder (reach 0.79 m)."""
 
 
+DECK_JOINTS = (("x", "slide", "1 0 0"), ("y", "slide", "0 1 0"), ("z", "slide", "0 0 1"),
+               ("yaw", "hinge", "0 0 1"), ("pitch", "hinge", "0 1 0"), ("roll", "hinge", "1 0 0"))
+"""The moving base's joints in tree order (`mjcf(moving_base=True)`): name, type, axis."""
+DECK_FROM_POSE = (0, 1, 2, 5, 4, 3)
+"""Deck joint k is coordinate DECK_FROM_POSE[k] of the pose (x, y, z, roll, pitch, yaw) of `environment.deck`."""
+N_DECK = 6
+
+
 def _cylinder_inertia(mass: float, length: float, radius: float) -> tuple[float, float, float]:
     ixx = mass * (3.0 * radius**2 + length**2) / 12.0
     return ixx, ixx, 0.5 * mass * radius**2
 
 
-def mjcf(timestep: float = 1e-3) -> str:
+def mjcf(timestep: float = 1e-3, moving_base: bool = False) -> str:
     """The MJCF string of arm + hinge + UAV (UAV mass, inertia and l are placeholders).
 
     Args:
       timestep: simulation step [s] (the LWR's control loop runs at 1 kHz).
+      moving_base: put the arm's base on a 6-DoF "deck" body (slides x, y, z, then hinges z, y, x
+        about the ship's centre of rotation: pose (x, y, z, yaw, pitch, roll), R = Rz Ry Rx as
+        `environment.deck`), whose motion is prescribed (`environment.mjx_level`). Its 6 dofs come
+        first (qpos, qvel); the arm's follow (`Ids.arm_dof`). The deck's position (the centre of
+        rotation) and the base's offset from it are placeholders set by `with_deck` / `set_deck_c`.
     """
     body = ""
     close = ""
@@ -117,6 +130,15 @@ def mjcf(timestep: float = 1e-3) -> str:
       </body>
       </body>"""
     motors = "\n".join(f'    <motor name="tau{i}" joint="q{i}" gear="1"/>' for i in range(1, 8))
+    base_open = f"""
+    <body name="base" pos="{BASE_POS[0]} {BASE_POS[1]} {BASE_POS[2]}">"""
+    base_close = "\n    </body>"
+    if moving_base:  # the deck: 6 scalar joints in one body, applied in order (slides, then z, y, x)
+        joints = "".join(f'\n      <joint name="deck_{n}" type="{t}" axis="{a}"/>' for n, t, a in DECK_JOINTS)
+        base_open = f"""
+    <body name="deck" pos="0 0 0">{joints}
+      <inertial pos="0 0 0" mass="1" diaginertia="1 1 1"/>""" + base_open
+        base_close += "\n    </body>"
     return f"""<mujoco model="lwr_uav_landing">
   <compiler angle="radian" inertiafromgeom="false" autolimits="true"/>
   <option timestep="{timestep}" integrator="Euler" gravity="0 0 -9.81">
@@ -130,11 +152,9 @@ def mjcf(timestep: float = 1e-3) -> str:
   <visual><global offwidth="960" offheight="720"/></visual>
   <worldbody>
     <light pos="0.5 -1 2.5" dir="-0.2 0.4 -1" diffuse="0.8 0.8 0.8"/>
-    <geom type="plane" pos="0.8 0.2 0" size="1.5 1.5 0.01" rgba="0.85 0.85 0.85 1"/>
-    <body name="base" pos="{BASE_POS[0]} {BASE_POS[1]} {BASE_POS[2]}">
+    <geom type="plane" pos="0.8 0.2 0" size="1.5 1.5 0.01" rgba="0.85 0.85 0.85 1"/>{base_open}
       <inertial pos="0 0 0.048" mass="1.21" diaginertia="0.005 0.005 0.005"/>
-      <geom type="cylinder" fromto="0 0 0 0 0 0.102" size="0.07" rgba="0.5 0.5 0.5 1"/>{body}{uav}{close}
-    </body>
+      <geom type="cylinder" fromto="0 0 0 0 0 0.102" size="0.07" rgba="0.5 0.5 0.5 1"/>{body}{uav}{close}{base_close}
   </worldbody>
   <actuator>
 {motors}
@@ -157,6 +177,9 @@ class Ids:
       uav_body: the UAV body (frame origin at the pivot, CM at body_ipos).
       uav_site: the site at the UAV's CM where thrust and attitude torques act.
       hinge_qpos: first qpos address of the ball joint (4 entries, quaternion w, x, y, z).
+      arm_dof: first qpos and dof address of the arm's joints (0; 6 on a moving base, whose dofs
+        come first and coincide in qpos and qvel: six scalar joints).
+      deck_body, base_body: the deck (-1 on a fixed base) and the arm's base.
     """
 
     ee_site: int
@@ -164,6 +187,13 @@ class Ids:
     uav_body: int
     uav_site: int
     hinge_qpos: int
+    arm_dof: int = 0
+    deck_body: int = -1
+    base_body: int = -1
+
+    @property
+    def moving_base(self) -> bool:
+        return self.deck_body >= 0
 
 
 def ids(model: mujoco.MjModel) -> Ids:
@@ -176,18 +206,23 @@ def ids(model: mujoco.MjModel) -> Ids:
         uav_body=uav,
         uav_site=name(model, mujoco.mjtObj.mjOBJ_SITE, "uav_cm"),
         hinge_qpos=int(model.jnt_qposadr[name(model, mujoco.mjtObj.mjOBJ_JOINT, "hinge")]),
+        arm_dof=int(model.jnt_dofadr[name(model, mujoco.mjtObj.mjOBJ_JOINT, "q1")]),
+        deck_body=name(model, mujoco.mjtObj.mjOBJ_BODY, "deck"),
+        base_body=name(model, mujoco.mjtObj.mjOBJ_BODY, "base"),
     )
 
 
-def build(timestep: float = 1e-3) -> mujoco.MjModel:
-    """Compile the MuJoCo model (nq = 11, nv = 10, nu = 11) with the given step [s]."""
-    return mujoco.MjModel.from_xml_string(mjcf(timestep))
+def build(timestep: float = 1e-3, moving_base: bool = False) -> mujoco.MjModel:
+    """Compile the MuJoCo model (nq = 11, nv = 10, nu = 11; on a moving base nq = 17, nv = 16) with
+    the given step [s]."""
+    return mujoco.MjModel.from_xml_string(mjcf(timestep, moving_base))
 
 
 def home_qpos(model: mujoco.MjModel) -> np.ndarray:
     """qpos (nq,) of the home posture: arm at `Q_HOME`, UAV upright (hinge quaternion identity)."""
     qpos = np.zeros(model.nq)
-    qpos[:N_ARM] = Q_HOME
+    a = ids(model).arm_dof
+    qpos[a:a + N_ARM] = Q_HOME
     qpos[ids(model).hinge_qpos] = 1.0
     return qpos
 
@@ -236,4 +271,30 @@ def with_plant(mx, plant: Plant, i: Ids):
     })
 
 
-__all__ = ["BASE_POS", "N_ARM", "Q_HOME", "Ids", "build", "home_qpos", "ids", "mjcf", "set_plant_c", "with_plant"]
+def deck_frame(r_pivot: Any, lever: Any, xp: Any = jnp) -> tuple[Any, Any]:
+    """(centre of rotation C, base offset from C) [m], world, for a pivot at rest at r_pivot (3,)
+    that sits at `lever` (3,) from the ship's centre of rotation (`environment.deck`): C = r_pivot
+    - lever, and the arm's base at BASE_POS - C from it."""
+    C = xp.asarray(r_pivot) - xp.asarray(lever)
+    return C, xp.asarray(BASE_POS, C.dtype) - C
+
+
+def with_deck(mx, i: Ids, r_pivot: Any, lever: Any):
+    """An `mjx.Model` on a moving base whose deck's centre of rotation puts the pivot (at rest, home
+    posture) at `lever` from it (`deck_frame`; traceable, one lever)."""
+    dtype = mx.body_pos.dtype
+    C, off = deck_frame(jnp.asarray(r_pivot, dtype), jnp.asarray(lever, dtype))
+    return mx.tree_replace({"body_pos": mx.body_pos.at[i.deck_body].set(C).at[i.base_body].set(off)})
+
+
+def set_deck_c(model: mujoco.MjModel, r_pivot: Any, lever: Any) -> mujoco.MjModel:
+    """`with_deck` for a MuJoCo C model (in place; returns it)."""
+    i = ids(model)
+    C, off = deck_frame(np.asarray(r_pivot, float), np.asarray(lever, float), np)
+    model.body_pos[i.deck_body] = C
+    model.body_pos[i.base_body] = off
+    return model
+
+
+__all__ = ["BASE_POS", "DECK_FROM_POSE", "DECK_JOINTS", "N_ARM", "N_DECK", "Q_HOME", "Ids", "build", "deck_frame",
+           "home_qpos", "ids", "mjcf", "set_deck_c", "set_plant_c", "with_deck", "with_plant"]

@@ -71,15 +71,17 @@ class Record(NamedTuple):
 
 
 def sense(mx: mjx.Model, d: mjx.Data, i: arm_model.Ids) -> Sensed:
-    """Measurements from MJX data after `fwd_position` and `fwd_velocity`."""
+    """Measurements from MJX data after `fwd_position` and `fwd_velocity` (world frame; on a moving
+    base the velocities include the base's motion, the arm blocks are those of the arm's dofs)."""
     M = mjx.full_m(mx, d)
     jp, jr = mjx.jac(mx, d, d.site_xpos[i.ee_site], i.ee_body)             # (nv, 3) each
     cp, cr = mjx.jac(mx, d, d.xipos[i.uav_body], i.uav_body)
     qvel = d.qvel
     R_UAV = d.xmat[i.uav_body]
+    a = slice(i.arm_dof, i.arm_dof + N)  # the arm's dofs (after a moving base's six)
     return Sensed(
-        q=d.qpos[:N], qdot=qvel[:N], M=M[:N, :N], bias=d.qfrc_bias[:N],
-        J=jnp.concatenate([jp.T, jr.T])[:, :N], Jp_cm=cp.T[:, :N],
+        q=d.qpos[a], qdot=qvel[a], M=M[a, a], bias=d.qfrc_bias[a],
+        J=jnp.concatenate([jp.T, jr.T])[:, a], Jp_cm=cp.T[:, a],
         r_EE=d.site_xpos[i.ee_site], v_EE=jp.T @ qvel, w_EE=jr.T @ qvel, R_EE=d.site_xmat[i.ee_site],
         r_CM=d.xipos[i.uav_body], v_CM=cp.T @ qvel, R_UAV=R_UAV, w_b=R_UAV.T @ (cr.T @ qvel),
     )
