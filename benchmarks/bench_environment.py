@@ -12,6 +12,17 @@ the best of --repeats. On a GPU:
   python benchmarks/bench_environment.py --batch 1000 10000 100000 --steps 2000 --dtype float32 float64
 
 and on a CPU with the defaults. The device is printed with every row (JSON lines).
+
+`--level mjx` (or `both`) times the MJX level the same way: the undisturbed full system on its
+fixed base (`arm.rollout.prepare`, the decoupling controller's paper design, UAV l drawn per
+rollout) against the same batch on the moving deck with the wind (and the file's limits and
+sensing; `environment.mjx_level.prepare_env`, each rollout its own seed), as printed and with the
+moving-base compensation plus the observer; vmap on a GPU, lax.map on a CPU. steps/s counts one
+1 kHz closed-loop tick of one rollout; compile time is reported apart (ahead-of-time lowering).
+On one GPU:
+
+  python benchmarks/bench_environment.py --level both --batch 1024 4096 --mjx-batch 1024 4096 \
+      --steps 2000 --mjx-steps 1000 --dtype float32 float64
 """
 
 from __future__ import annotations
@@ -72,6 +83,48 @@ def bench(batch: int, steps: int, dtype: str, env_file: str, repeats: int) -> di
     return out
 
 
+def bench_mjx(batch: int, steps: int, dtype: str, env_file: str) -> dict:
+    """MJX level: undisturbed (fixed base) and moving base + wind (+ the file's limits, sensing)."""
+    from uavland_jax.arm.control import OuterGains, from_design
+    from uavland_jax.arm.rollout import prepare
+    from uavland_jax.environment.mjx_level import Compensation, prepare_env
+
+    rng = np.random.default_rng(0)
+    plants = Plant.ardrone(l=jnp.asarray(rng.uniform(0.05, 0.07, batch)))
+    g = from_design("decoupling", design(Plant.ardrone(), "decoupling"))
+    outer = OuterGains(K=jnp.broadcast_to(g.K, (batch, 6, 18)), use_cm=jnp.broadcast_to(g.use_cm, (batch,)))
+    env = load_environment(env_file)
+    envs = jax.tree.map(lambda a: jnp.broadcast_to(a, (batch, *np.shape(a))), env)
+    envs = envs.replace(seed=jnp.arange(batch, dtype=jnp.int32))
+    scenario = Scenario.default()
+    t_max = steps * 1e-3
+    out = {"level": "mjx", "device": str(jax.devices()[0].device_kind), "batch": batch, "steps": steps,
+           "dtype": dtype, "environment": env_file}
+
+    def timed(fn, args, dname):
+        with jax.enable_x64(dname != "float32"):
+            t0 = time.perf_counter()
+            compiled = fn.lower(*args).compile()
+            t_compile = time.perf_counter() - t0
+            jax.block_until_ready(compiled(*args))  # first run
+            t0 = time.perf_counter()
+            jax.block_until_ready(compiled(*args))
+            return time.perf_counter() - t0, t_compile
+
+    fn, args, dname, _ = prepare(plants, outer, scenario=scenario, t_max=t_max, dtype=jnp.dtype(dtype))
+    t, tc = timed(fn, args, dname)
+    out.update(undisturbed_steps_per_s=batch * steps / t, undisturbed_compile_s=tc)
+    for name, comp in (("as_printed", Compensation.create(0.0, 0.0, 0.0)),
+                       ("compensated", Compensation.create(1.0, 1.0, 1.0))):
+        fn, args, dname, _ = prepare_env(plants, outer, envs, comp, scenario=scenario, t_max=t_max,
+                                         dtype=jnp.dtype(dtype), env_batched=True)
+        t, tc = timed(fn, args, dname)
+        out[f"{name}_steps_per_s"] = batch * steps / t
+        out[f"{name}_compile_s"] = tc
+        out[f"{name}_ratio"] = out[f"{name}_steps_per_s"] / out["undisturbed_steps_per_s"]
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--batch", type=int, nargs="+", default=[16, 64])
@@ -79,10 +132,17 @@ def main() -> None:
     ap.add_argument("--dtype", nargs="+", default=["float64"])
     ap.add_argument("--environment", default="environments/moderate.toml")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--level", choices=("hinge", "mjx", "both"), default="hinge")
+    ap.add_argument("--mjx-batch", type=int, nargs="+", default=[2])
+    ap.add_argument("--mjx-steps", type=int, default=200)
     args = ap.parse_args()
     for dtype in args.dtype:
-        for batch in args.batch:
-            print(json.dumps(bench(batch, args.steps, dtype, args.environment, args.repeats)), flush=True)
+        if args.level in ("hinge", "both"):
+            for batch in args.batch:
+                print(json.dumps(bench(batch, args.steps, dtype, args.environment, args.repeats)), flush=True)
+        if args.level in ("mjx", "both"):
+            for batch in args.mjx_batch:
+                print(json.dumps(bench_mjx(batch, args.mjx_steps, dtype, args.environment)), flush=True)
 
 
 if __name__ == "__main__":

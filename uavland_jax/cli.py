@@ -337,7 +337,7 @@ def paper(
     force: bool = typer.Option(False, "--force", help="write into a folder holding other files"),
     environment: str = typer.Option(None, "--environment", metavar="FILE.toml",
                                     help="fly in the environment of a TOML file (deck motion, wind, limits, "
-                                         "sensing; environments/*.toml), as printed and compensated (hinge level)"),
+                                         "sensing; environments/*.toml), as printed and compensated (both levels)"),
 ) -> None:
     """Section IV: fly the three controllers; write the comparison table (md + parquet), the time
     series (parquet) and Fig. 6/8-10 style figures, at the MJX level also the joint torques."""
@@ -358,11 +358,8 @@ def paper(
     if environment is not None:  # --environment: uavland_jax.environment.paper
         from uavland_jax.environment.paper import format_environment_table, write_environment_report
 
-        if level != "hinge":
-            raise typer.BadParameter(f"expected --level hinge with --environment (the MJX level has no "
-                                     f"environment yet), found {level!r}", param_hint="--level")
         try:
-            table = write_environment_report(out, environment, model=model, t_max=t_max)
+            table = write_environment_report(out, environment, model=model, t_max=t_max, level=level)
         except (ValueError, OSError) as err:
             raise typer.BadParameter(str(err), param_hint="--environment") from None
         typer.echo(format_environment_table(table))
