@@ -102,7 +102,13 @@ from uavland_jax.plant import Plant, field_names
 
 N = arm_model.N_ARM
 NB = arm_model.N_DECK
-_FROM_POSE = np.asarray(arm_model.DECK_FROM_POSE)
+
+
+def _joints(v: Any, xp: Any = jnp) -> Any:
+    """Deck pose coordinates (..., 6) in the deck joints' order (`arm.model.DECK_FROM_POSE`); by a
+    stack of static slices (an integer-array gather traced once with x64 off and once with it on
+    in one process mixed int32 and int64 indices)."""
+    return xp.stack([v[..., j] for j in arm_model.DECK_FROM_POSE], axis=-1)
 
 
 @jax.tree_util.register_dataclass
@@ -160,7 +166,7 @@ def base_motion(q: Any, q_dot: Any, q_ddot: Any, xp: Any = jnp) -> BaseMotion:
     w = w2 + phid * ex2
     alpha = (q_ddot[5] * ez + q_ddot[4] * ey1 + thd * xp.cross(w1, ey1) + q_ddot[3] * ex2
              + phid * xp.cross(w2, ex2))
-    return BaseMotion(T=q[:3], a_T=q_ddot[:3], w=w, alpha=alpha, qdd_b=q_ddot[_FROM_POSE])
+    return BaseMotion(T=q[:3], a_T=q_ddot[:3], w=w, alpha=alpha, qdd_b=_joints(q_ddot, xp))
 
 
 def coincident_acceleration(bm: BaseMotion, C: Any, r: Any, xp: Any = jnp) -> Any:
@@ -445,7 +451,7 @@ def env_arm_level(m: mjx.Model, i: arm_model.Ids, plant: Plant, arm: ArmGains, o
             f = d1.qfrc_smooth
             qacc_r = solve(Mfull[NB:, NB:], (f[NB:] - Mfull[NB:, :NB] @ qdd_b)[:, None])[:, 0]
             d1 = mjx.euler(m, d1.replace(qacc=jnp.concatenate([qdd_b, qacc_r])))
-            q1, qd1 = sig.q[k + 1][_FROM_POSE], sig.q_dot[k + 1][_FROM_POSE]
+            q1, qd1 = _joints(sig.q[k + 1]), _joints(sig.q_dot[k + 1])
             peaks["base_follow"] = jnp.linalg.norm(base_origin(d1.qpos[:NB], C, offset)
                                                    - base_origin(q1, C, offset))
             d1 = d1.replace(qpos=d1.qpos.at[:NB].set(q1), qvel=d1.qvel.at[:NB].set(qd1))
@@ -525,8 +531,7 @@ def simulate_env(mx: mjx.Model, d0: mjx.Data, i: arm_model.Ids, r_pivot: Any, pl
         lever = jnp.asarray(env.deck.lever, dtype)
         m = arm_model.with_deck(m, i, r_pivot, lever)
         C, offset = arm_model.deck_frame(r_pivot, lever)
-        d0 = d0.replace(qpos=d0.qpos.at[:NB].set(sig.q[0][_FROM_POSE]),
-                        qvel=d0.qvel.at[:NB].set(sig.q_dot[0][_FROM_POSE]))
+        d0 = d0.replace(qpos=d0.qpos.at[:NB].set(_joints(sig.q[0])), qvel=d0.qvel.at[:NB].set(_joints(sig.q_dot[0])))
     buf0 = None
     x0 = EnvArmLoop(d=d0, c=CtrlState(zero3, zero3), tick=jnp.zeros((), jnp.int32), buf=None, w_hat=zero3,
                     d_hat=zero3)
