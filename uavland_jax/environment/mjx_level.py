@@ -18,7 +18,8 @@ The full system of `uavland_jax.arm` (7-DoF arm under (21), ball-joint hinge, UA
   deck's pose and rate at the new tick. So at every tick the base's pose and velocity are the
   deck's to rounding; within a tick Euler's step lands off it by what the reset removes,
   `base_follow` (the largest distance of the arm's base origin from its prescribed position over
-  the run, ~dt^2 |q_ddot| / 2 at the lever: measured below 1e-6 m in the rough sea, tested).
+  the run, ~dt^2 |q_ddot| / 2 at the base's distance from the centre of rotation; tested against
+  twice that bound).
 - Wind: the air velocity of the hinge level (mean + Dryden + 1-cos gusts, ramped in with the deck,
   evaluated at the step's midpoint) through the same drag model gives a force at the UAV's CM and
   a torque about it (`drag_load`), applied as `xfrc_applied` of the UAV body and held over the
