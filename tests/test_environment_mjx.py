@@ -16,12 +16,13 @@ import uavland_jax as ul
 from uavland_jax import hinge
 from uavland_jax.arm import model as arm_model
 from uavland_jax.arm.control import from_design
-from uavland_jax.arm.reference import rollout_c, rollout_c_env
+from uavland_jax.arm.reference import rollout_c
 from uavland_jax.environment import deck as deck_mod
 from uavland_jax.environment import hinge_level as hl
 from uavland_jax.environment import mjx_level as ml
 from uavland_jax.environment import wind as wind_mod
 from uavland_jax.environment.limits import Limits
+from uavland_jax.environment.mjx_reference import rollout_c_env
 from uavland_jax.environment.model import Environment
 from uavland_jax.environment.sensing import Sensing
 from uavland_jax.rollout import Sim

@@ -3,8 +3,8 @@
 Modules: `model` (MJCF built in code, per-plant model fields), `control` (eq. (21), (19), (7) and
 the outer loops (18), (26)-(28), (34)-(35) as one u = -K xi), `scenario` (the hinge level's
 scenario as moves, switching, statuses), `rollout` (MJX closed loop, batches, metrics,
-`run_paper_mjx`), `reference` (MuJoCo C closed loop, also on a moving deck in wind:
-`rollout_c_env`, the reference of `uavland_jax.environment.mjx_level`), `render` (picture). The "mjx" level of
+`run_paper_mjx`), `reference` (MuJoCo C closed loop; on a moving deck in wind it is
+`uavland_jax.environment.mjx_reference`), `render` (picture). The "mjx" level of
 `uavland sweep` is `uavland_jax.sweep.levels.mjx`.
 """
 
@@ -17,10 +17,10 @@ from uavland_jax.arm.control import (
     paper_gains,
 )
 from uavland_jax.arm.model import build, mjcf
-from uavland_jax.arm.reference import rollout_c, rollout_c_env
+from uavland_jax.arm.reference import rollout_c
 from uavland_jax.arm.rollout import Metrics, Record, rollout, run_paper_mjx
 
 __all__ = [
     "ArmGains", "Metrics", "OuterGains", "Record", "build", "from_K", "from_design", "mjcf", "outer_gains",
-    "paper_gains", "rollout", "rollout_c", "rollout_c_env", "run_paper_mjx",
+    "paper_gains", "rollout", "rollout_c", "run_paper_mjx",
 ]
