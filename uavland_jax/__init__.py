@@ -136,6 +136,7 @@ _LAZY = {
     "ReportError": ("uavland_jax.report", "ReportError"),
     "MissingColumns": ("uavland_jax.plots", "MissingColumns"),
     "tune": ("uavland_jax.tuning", "tune"),
+    "tune_grid": ("uavland_jax.tuning", "tune_grid"),
     "run_paper_mjx": ("uavland_jax.arm.rollout", "run_paper_mjx"),
     # the paper's study reaches the MJX level (mujoco) through arm.replay
     "run_paper_experiment": ("uavland_jax.experiment", "run_paper_experiment"),

@@ -419,6 +419,15 @@ def tune(
     except ConfigError as err:
         raise _fail(str(err)) from None
     folder = out or f"results/{cfg.name}"
+    if cfg.swept():  # a design space: every point tunes its own poles, at once (`tuning.grid`)
+        from uavland_jax.plots.tuned import write_tuned_maps
+        from uavland_jax.tuning.grid import tune_grid_config
+
+        tune_grid_config(cfg, folder, log=typer.echo)
+        for path in write_tuned_maps(folder):
+            typer.echo(f"wrote {path}")
+        typer.echo(f"wrote {folder}")
+        return
     typer.echo(format_evaluation(tune_config(cfg, folder, log=typer.echo)))
     typer.echo(f"wrote {folder}")
 

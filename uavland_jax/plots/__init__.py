@@ -2,7 +2,8 @@
 
 By figure family: `regions` (stability regions, criterion (12), robustness, summary maps),
 `modes` (w0 and zeta of eqs. (13)-(14)), `performance` (metric maps, the controllers compared),
-`poles` (requested against achieved poles) and `series` (Figs. 6, 8-10, joint torques). What they
+`poles` (requested against achieved poles), `series` (Figs. 6, 8-10, joint torques) and `tuned`
+(maps of a tuned design space, `tuning.grid`). What they
 compute (grids, mode values, achieved poles and their matching, worst cases, derived columns) is in
 `analysis`, which imports no matplotlib. Nothing is recomputed except closed-form formulas of
 stored inputs and the roots of the stored achieved characteristic polynomials.
@@ -40,6 +41,7 @@ from uavland_jax.plots.performance import compare_controllers, metric_map
 from uavland_jax.plots.poles import pole_achievement, pole_displacement, pole_map
 from uavland_jax.plots.regions import criterion_map, margin_lines, region_map, robustness_map, summary_map
 from uavland_jax.plots.series import TORQUE_COLUMNS, path, timeseries, torques
+from uavland_jax.plots.tuned import tuned_maps, tuned_pole_columns, write_tuned_maps
 
 __all__ = [
     "Drawn",
@@ -77,6 +79,9 @@ __all__ = [
     "summary_map",
     "timeseries",
     "torques",
+    "tuned_maps",
+    "tuned_pole_columns",
     "worst_case",
     "worst_row",
+    "write_tuned_maps",
 ]

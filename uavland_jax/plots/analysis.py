@@ -70,7 +70,7 @@ def label(name: str) -> str:
 
 
 # metrics where larger is better; every other metric is minimised
-LARGER_IS_BETTER = ("alpha", "alpha_eval", "ctrb", "segments", "stable_eval", "ok", "rollout_ok")
+LARGER_IS_BETTER = ("alpha", "alpha_eval", "ctrb", "segments", "stable_eval", "ok", "rollout_ok", "tuning_gain")
 
 
 def better_is_larger(metric: str) -> bool:

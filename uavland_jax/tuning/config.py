@@ -57,29 +57,117 @@ Layout (every table is optional; `name` and `controller` are required)::
     timeout = 15.0                  # s per segment
     mjx = false                     # also fly both on the full arm system (slow on a CPU)
     mjx_t_max = 0.0                 # s, MJX horizon (0: the scenario's horizon)
+
+A design space (`tuning.grid`): a `[plant]` field may be a sweep spec instead of a number, and so
+may a number inside `[environment]`; every point of the space tunes its own poles, all at once::
+
+    [plant]
+    l = { linspace = [0.10, 0.25, 4] }    # grid axes: values / linspace / logspace
+    m = { values = [0.40, 0.48, 0.56] }
+    # J_xx = { uniform = [0.003, 0.005] } # random axes, drawn [sampling] n times per grid point
+    [sampling]
+    n = 0
+    method = "sobol"                # uniform, sobol or lhs
+
+An environment (`objective.smooth_rollout_env`, the disturbed hinge level; robust tuning)::
+
+    [environment]
+    file = "../environments/moderate.toml"  # an environment file, relative to this config (optional)
+    seeds = 16                      # Monte Carlo seeds of the objective: env seed + [0, seeds)
+    fresh_seeds = 32                # re-evaluation seeds: env seed + seeds + [0, fresh_seeds), disjoint
+    wind = { speed = 10.0 }         # any [environment] key, merged over the file's table
+    [objective]
+    risk = "mean_cvar"              # over the seeds: mean, mean_cvar (mean + cvar_weight CVaR) or cvar
+    cvar_alpha = 0.8
+    cvar_weight = 1.0
+    augment = "as printed"          # or "base", "observer", "base+observer" (Augment.name)
+
+The environment's `sensing.latency` counts control ticks at `eval.dt` (the rate of the fresh
+re-evaluation, `rollout_env`); the objective, at its coarser `objective.dt`, holds the same delay
+in seconds, rounded to its own ticks.
 """
 
 from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 import pydantic
 from pydantic import AllowInfNan, BaseModel, ConfigDict, Field, Strict, model_validator
 
 from uavland_jax.controllers import CONTROLLERS
+from uavland_jax.environment import config as env_config
+from uavland_jax.environment.hinge_level import AUGMENTS, Augment
 from uavland_jax.errors import ConfigError
 from uavland_jax.plant import field_names
+from uavland_jax.sweep.config import METHODS, SPEC_KINDS, Linspace, Logspace, LogUniform, Uniform, Values
 from uavland_jax.tomlfile import read_toml
 from uavland_jax.tuning.objective import METRICS, Problem, Scales, Schedule, Weights
 from uavland_jax.tuning.parametrize import Bounds, Parametrization
+from uavland_jax.tuning.risk import RISKS
 from uavland_jax.tuning.tuner import TunerSettings
 
 Number = Annotated[float, Strict(), AllowInfNan(False)]
 Int = Annotated[int, Strict()]
 PosNumber = Annotated[float, Strict(), AllowInfNan(False), Field(gt=0)]
 Range = tuple[PosNumber, PosNumber]
+AXIS_KINDS = tuple(k for k in SPEC_KINDS if k != "expr")
+AUGMENT_NAMES = {a.name: a for a in (*AUGMENTS, Augment(observer=True))}
+_AXIS_ADAPTER = pydantic.TypeAdapter(
+    Annotated[Values | Linspace | Logspace | Uniform | LogUniform, Field(discriminator="kind")])
+
+
+def _axis_spec(raw: Any, where: str) -> Any:
+    """A swept value ({values | linspace | logspace | uniform | log_uniform = ...}) as its sweep spec."""
+    kinds = [k for k in raw if k in AXIS_KINDS]
+    if len(kinds) != 1:
+        raise ValueError(f"{where}: expected a number or a table with exactly one of {list(AXIS_KINDS)}, "
+                         f"found keys {sorted(raw)}")
+    if raw.get("zip") is not None:
+        raise ValueError(f"{where}.zip: zip groups are for sweeps; a tuning space is a product of its axes")
+    try:
+        return _AXIS_ADAPTER.validate_python({"kind": kinds[0], **raw})
+    except pydantic.ValidationError as err:
+        raise ValueError(f"{where}: {err.errors()[0]['msg']} (found {raw!r})") from None
+
+
+def _is_axis(raw: Any) -> bool:
+    return isinstance(raw, dict) and any(k in AXIS_KINDS for k in raw)
+
+
+def _env_axes(table: dict, prefix: str = "") -> tuple[dict, dict[str, Any]]:
+    """The environment table with each swept value replaced by its first point, and the swept specs
+    by dotted path (tables only; values inside lists, such as gusts, are not swept)."""
+    out, axes = {}, {}
+    for k, v in table.items():
+        path = f"{prefix}{k}"
+        if _is_axis(v):
+            spec = _axis_spec(v, f"environment.{path}")
+            axes[path] = spec
+            out[k] = float(spec.points()[0]) if hasattr(spec, "points") else float(spec.bounds[0])
+        elif isinstance(v, dict):
+            out[k], sub = _env_axes(v, f"{path}.")
+            axes.update(sub)
+        else:
+            out[k] = v
+    return out, axes
+
+
+def _deep_merge(base: dict, over: dict) -> dict:
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _deep_merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) and not _is_axis(v) \
+            else v
+    return out
+
+
+def _set_path(table: dict, path: str, value: float) -> dict:
+    """A copy of the nested table with the dotted `path` set to `value`."""
+    head, _, rest = path.partition(".")
+    out = dict(table)
+    out[head] = _set_path(table[head], rest, value) if rest else value
+    return out
 
 
 class _Model(BaseModel):
@@ -131,6 +219,10 @@ class ObjectiveConfig(_Model):
     reduce: Literal["mean", "smooth_max"] = "mean"
     reduce_beta: PosNumber = 10.0
     fail_penalty: Annotated[float, Strict(), AllowInfNan(False), Field(ge=0)] = 10.0
+    risk: Literal[RISKS] = "mean"
+    cvar_alpha: Annotated[float, Strict(), AllowInfNan(False), Field(ge=0, lt=1)] = 0.9
+    cvar_weight: Annotated[float, Strict(), AllowInfNan(False), Field(ge=0)] = 1.0
+    augment: Literal[tuple(AUGMENT_NAMES)] = "as printed"
     remat: bool = True
     weights: MetricTable = MetricTable()
     scales: MetricTable = MetricTable()
@@ -163,6 +255,53 @@ class RobustConfig(_Model):
         if bad:
             raise ValueError(f"robust.spread: unknown Plant field(s) {bad}; fields are {field_names()}")
         return self
+
+
+class SamplingConfig(_Model):
+    n: Annotated[int, Strict(), Field(ge=0, le=1 << 20)] = 0
+    method: Literal[METHODS] = "sobol"
+
+
+class EnvironmentTable(_Model):
+    """`[environment]` of a tuning config: `file`, `seeds`, `fresh_seeds` and the environment table
+    (`table`: the file's merged with the inline keys; swept values replaced by their first point,
+    the specs in `axes`)."""
+
+    file: str | None = None
+    base_dir: str = "."
+    seeds: Annotated[int, Strict(), Field(ge=1, le=1 << 16)] = 1
+    fresh_seeds: Annotated[int, Strict(), Field(ge=1, le=1 << 16)] = 32
+    table: dict[str, Any] = Field(default_factory=dict)
+    axes: dict[str, Any] = Field(default_factory=dict)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _split(cls, raw: Any) -> Any:
+        if not isinstance(raw, dict) or "table" in raw:
+            return raw
+        raw = dict(raw)
+        head = {k: raw.pop(k) for k in ("file", "base_dir", "seeds", "fresh_seeds") if k in raw}
+        base_dir = head.get("base_dir", ".")
+        table = {}
+        if head.get("file") is not None:
+            path = Path(head["file"])
+            path = path if path.is_absolute() else Path(base_dir) / path
+            data = read_toml(path, "environment file")
+            if set(data) != {"environment"}:
+                raise ValueError(f"environment.file {str(path)!r}: expected one top-level table [environment], "
+                                 f"found {sorted(data)}")
+            table = data["environment"]
+            head["base_dir"] = str(path.parent)
+        table, axes = _env_axes(_deep_merge(table, raw))
+        env_config.parse(table, source="environment")  # unknown keys, ranges, a missing deck kind
+        return {**head, "table": table, "axes": axes}
+
+    def config(self, point: dict[str, float] | None = None) -> env_config.EnvironmentConfig:
+        """The environment config at one point of the swept fields (default: their first values)."""
+        table = self.table
+        for path, v in (point or {}).items():
+            table = _set_path(table, path, float(v))
+        return env_config.parse(table, source="environment")
 
 
 class OptimizerConfig(_Model):
@@ -205,7 +344,9 @@ class TuneConfig(_Model):
     controller: Literal[CONTROLLERS]
     model: Literal["paper", "exact"] = "paper"
     seed: Int = 0
-    plant: dict[str, Number] = Field(default_factory=dict)
+    plant: dict[str, Any] = Field(default_factory=dict)
+    sampling: SamplingConfig = SamplingConfig()
+    environment: EnvironmentTable | None = None
     scenario: ScenarioConfig = ScenarioConfig()
     poles: PolesConfig = PolesConfig()
     objective: ObjectiveConfig = ObjectiveConfig()
@@ -218,8 +359,79 @@ class TuneConfig(_Model):
         bad = sorted(set(self.plant) - set(field_names()))
         if bad:
             raise ValueError(f"plant: unknown field(s) {bad}; fields are {field_names()}")
+        for k, v in self.plant.items():
+            if isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v) or _is_axis(v)):
+                raise ValueError(f"plant.{k}: expected a finite number or a table with exactly one of "
+                                 f"{list(AXIS_KINDS)}, found {v!r}")
+        axes = self.axes()  # spec errors surface here
+        if any(isinstance(v, Uniform | LogUniform) for v in axes.values()) and self.sampling.n < 1:
+            raise ValueError("sampling.n: expected >= 1 for the random axes "
+                             f"{sorted(k for k, v in axes.items() if isinstance(v, Uniform | LogUniform))}, found 0")
         self.parametrization()  # layout / bounds / axes errors surface here
         return self
+
+    # ---- the design space
+    def axes(self) -> dict[str, Any]:
+        """Swept fields by column name: plant fields by name, environment fields as `env.<path>`."""
+        out = {k: _axis_spec(v, f"plant.{k}") for k, v in self.plant.items() if _is_axis(v)}
+        if self.environment is not None:
+            out.update({f"env.{k}": v for k, v in self.environment.axes.items()})
+        return out
+
+    def swept(self) -> bool:
+        """True when the config names a design space (`tuning.grid`) rather than one plant."""
+        return bool(self.axes())
+
+    def space_points(self) -> dict[str, Any]:
+        """name -> (G,) values of the design space (`grid.space_points`)."""
+        from uavland_jax.tuning.grid import space_points
+
+        return space_points(self.axes(), self.sampling.n, self.sampling.method, self.seed)
+
+    # ---- the environment
+    def train_seeds(self):
+        """(S,) int32 Monte Carlo seeds of the objective: environment seed + [0, seeds)."""
+        import jax.numpy as jnp
+
+        from uavland_jax.tuning.robust import seed_ranges
+
+        e = self.environment
+        return jnp.asarray(seed_ranges(e.config().seed, e.seeds, e.fresh_seeds)[0], jnp.int32)
+
+    def fresh_seeds(self):
+        """(M,) int32 seeds of the re-evaluation, disjoint from `train_seeds`: seed + seeds + [0, fresh_seeds)."""
+        import jax.numpy as jnp
+
+        from uavland_jax.tuning.robust import seed_ranges
+
+        e = self.environment
+        return jnp.asarray(seed_ranges(e.config().seed, e.seeds, e.fresh_seeds)[1], jnp.int32)
+
+    def build_environment(self, dt: float, point: dict[str, float] | None = None):
+        """The `Environment` at one point of the swept environment fields, for control step `dt` [s]:
+        the latency (ticks at `eval.dt`) converted to ticks of `dt`."""
+        e = self.environment
+        c = e.config(point)
+        if c.sensing is not None and dt != self.eval.dt:
+            ticks = int(round(c.sensing.latency * self.eval.dt / dt))
+            c = c.model_copy(update={"sensing": c.sensing.model_copy(update={"latency": ticks})})
+        return c.build(dt=dt, base_dir=e.base_dir, m=float(self.nominal_plant().m), g=float(self.nominal_plant().g))
+
+    def objective_environment(self, points: dict[str, Any] | None = None):
+        """(environment, per_point): None, or the objective's `Environment` (at `objective.dt`), with
+        leaves stacked over the points of the space where environment fields are swept."""
+        if self.environment is None:
+            return None, False
+        dt = self.objective.dt
+        env_names = [k for k in (points or {}) if k.startswith("env.")]
+        if not env_names:
+            return self.build_environment(dt), False
+        import jax
+        import jax.numpy as jnp
+
+        G = len(points[env_names[0]])
+        envs = [self.build_environment(dt, {k[4:]: points[k][i] for k in env_names}) for i in range(G)]
+        return jax.tree.map(lambda *a: jnp.stack([jnp.asarray(x) for x in a]), *envs), True
 
     # ---- the library objects this config names
     def parametrization(self) -> Parametrization:
@@ -238,15 +450,17 @@ class TuneConfig(_Model):
             schedule=Schedule(segment_time=o.segment_time, dt=o.dt, settle_width=o.settle_width, beta=o.beta,
                               remat=o.remat),
             weights=pick(o.weights, Weights()), scales=pick(o.scales, Scales()), combine=o.combine,
-            combine_beta=o.combine_beta, reduce=o.reduce, reduce_beta=o.reduce_beta, fail_penalty=o.fail_penalty)
+            combine_beta=o.combine_beta, reduce=o.reduce, reduce_beta=o.reduce_beta, fail_penalty=o.fail_penalty,
+            risk=o.risk, cvar_alpha=o.cvar_alpha, cvar_weight=o.cvar_weight, augment=AUGMENT_NAMES[o.augment])
 
     def settings(self) -> TunerSettings:
         return self.optimizer.settings()
 
     def nominal_plant(self):
+        """The plant of the fixed `[plant]` fields (swept fields at the AR.Drone's values)."""
         from uavland_jax.plant import Plant
 
-        return Plant.ardrone(**self.plant)
+        return Plant.ardrone(**{k: float(v) for k, v in self.plant.items() if not _is_axis(v)})
 
     def make_scenario(self, timeout: float | None = None):
         from uavland_jax.scenario import DEFAULT_TIMEOUT, Scenario
@@ -275,9 +489,12 @@ def parse_config(data: dict) -> TuneConfig:
 
 
 def load_config(path: str | Path) -> TuneConfig:
-    """Read and validate a TOML tuning config (`ConfigError` on a missing file or bad content)."""
+    """Read and validate a TOML tuning config (`ConfigError` on a missing file or bad content);
+    `environment.file` is read relative to the config's folder."""
     path = Path(path)
     data = read_toml(path, "tuning config")
+    if isinstance(data.get("environment"), dict):
+        data["environment"] = {"base_dir": str(path.parent), **data["environment"]}
     if "controllers" in data and "controller" not in data:
         raise ConfigError(f"{path}: this is a sweep config (it has `controllers`); run it with "
                           f"`uavland sweep {path}` (a tuning config names one `controller`, see tunes/)")

@@ -34,6 +34,13 @@ A run whose tilt passes `max_tilt_deg` or whose state stops being finite is froz
 rest of the horizon). The objective of a design is `combine` of the weighted metrics divided by
 their scales (`Weights`, `Scales`), reduced over a set of plants by the mean or a smooth max
 (robust tuning).
+
+In an environment (`evaluate(..., env=, seeds=)`, `[environment]` of a tuning config) every
+flown plant is flown once per Monte Carlo seed, in `environment.hinge_level`'s disturbed hinge
+level (deck motion, wind, limits, sensing; the same `act` as `rollout_env`) under the same
+time-based schedule (`smooth_rollout_env`); the objective of each (plant, seed) is `combine` as
+above, the seeds of one plant are reduced by `Problem.risk` (the mean, or mean + CVaR_alpha:
+`tuning.risk`), then the plants by `reduce`.
 """
 
 from __future__ import annotations
@@ -46,14 +53,18 @@ import jax.numpy as jnp
 
 from uavland_jax import hinge
 from uavland_jax.controllers import design
+from uavland_jax.environment.hinge_level import Augment, ObserverGains, environment_level
+from uavland_jax.environment.model import Environment
 from uavland_jax.episode import Schedule, SmoothMetrics, run_scheduled
 from uavland_jax.plant import Plant, field_names
 from uavland_jax.rollout import Loop, hinge_level, hinge_path
 from uavland_jax.scenario import Scenario
 from uavland_jax.tuning.parametrize import Parametrization
+from uavland_jax.tuning.risk import risk
 
 METRICS = ("t_settle", "mse_pos", "mse_att", "effort", "peak_acc", "peak_dtau", "peak_tilt", "path_dev")
 _SCHEDULE = Schedule()
+_AUGMENT = Augment()
 
 
 def smooth_rollout(plant: Plant, K: dict[str, jax.Array], scenario: Scenario, controller: str,
@@ -82,6 +93,39 @@ def smooth_rollout(plant: Plant, K: dict[str, jax.Array], scenario: Scenario, co
 
     zero3 = jnp.zeros(3)
     return run_scheduled(level, Loop(x0, zero3, zero3), path, scenario.tol, schedule, bounded)
+
+
+def smooth_rollout_env(plant: Plant, K: dict[str, jax.Array], scenario: Scenario, controller: str,
+                       env: Environment, schedule: Schedule = _SCHEDULE, augment: Augment = _AUGMENT,
+                       observer: ObserverGains | None = None) -> SmoothMetrics:
+    """`smooth_rollout` in an environment: the disturbed hinge level of `rollout_env`
+    (`environment.hinge_level.environment_level`: deck, wind, limits, sensing, augmentations) in
+    `episode`'s time-scheduled mode. Differentiable in the gains.
+
+    Args:
+      plant, K, scenario, controller, schedule: as `smooth_rollout`.
+      env: one `Environment` (scalar leaves; its `seed` is the Monte Carlo realisation). Its
+        sensing latency counts steps of `schedule.dt` (`TuneConfig` converts it).
+      augment: static controller additions. observer: observer gains (default
+        `ObserverGains.default()`).
+
+    Returns:
+      `SmoothMetrics` (scalars).
+    """
+    observer = ObserverGains.default() if observer is None else observer
+    x0 = hinge.hover_state(plant, scenario.r0, scenario.euler0)
+    path = hinge_path(plant, scenario, controller == "model_free", x0)
+    dt = jnp.asarray(schedule.dt, jnp.result_type(x0.p))
+    level, (deck_point, init) = environment_level(plant, K, controller, path.starts[0], dt, env, augment, observer,
+                                                  x0.p)
+    if deck_point is not None:  # at rest on the deck, as rollout_env
+        x0 = x0._replace(v=x0.v + deck_point(jnp.zeros((), dt.dtype)).d_dot)
+
+    def bounded(s) -> jax.Array:
+        x = s.loop.x
+        return (jnp.sum(x.w**2) < schedule.max_rate**2) & (jnp.sum(x.v**2) < schedule.max_speed**2)
+
+    return run_scheduled(level, init(x0), path, scenario.tol, schedule, bounded)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -132,6 +176,9 @@ class Problem:
         with sharpness `combine_beta`: pushes the worst metric, for "better on every metric").
       reduce: over the flown plants, "mean" or "smooth_max" (sharpness `reduce_beta`).
       fail_penalty: added per failed (diverged) flown plant.
+      risk: over the Monte Carlo seeds of one flown plant in an environment, "mean", "mean_cvar"
+        (mean + `cvar_weight` CVaR_`cvar_alpha`) or "cvar" (`tuning.risk`).
+      augment: the controller additions flown in an environment (`environment.hinge_level.Augment`).
     """
 
     param: Parametrization
@@ -144,6 +191,10 @@ class Problem:
     reduce: str = "mean"
     reduce_beta: float = 10.0
     fail_penalty: float = 10.0
+    risk: str = "mean"
+    cvar_alpha: float = 0.9
+    cvar_weight: float = 1.0
+    augment: Augment = _AUGMENT
 
     @property
     def controller(self) -> str:
@@ -171,7 +222,9 @@ class Evaluation(NamedTuple):
 
     Attributes:
       value: () scalar objective.
-      metrics: `SmoothMetrics` with a leading axis P (flown plants).
+      metrics: `SmoothMetrics` with a leading axis P (flown plants); in an environment the mean
+        over the seeds (`failed`: the fraction of seeds that failed).
+      outcomes: (P, S) the objective of each flown plant and seed (S = 1 without environment).
 
     The design's `ok` flag is not part of it: its diagnostics (Routh-Hurwitz bisection) would
     double the compile time of the gradient; `study.tune` checks the tuned design instead.
@@ -179,10 +232,11 @@ class Evaluation(NamedTuple):
 
     value: jax.Array
     metrics: SmoothMetrics
+    outcomes: jax.Array | None = None
 
 
 def evaluate(problem: Problem, theta: dict[str, jax.Array], design_plant: Plant, flown: Plant,
-             scenario: Scenario) -> Evaluation:
+             scenario: Scenario, env: Environment | None = None, seeds: jax.Array | None = None) -> Evaluation:
     """J(theta): poles -> gains (`controllers.design`) -> smooth rollouts on the flown plants -> scalar.
 
     Args:
@@ -192,12 +246,17 @@ def evaluate(problem: Problem, theta: dict[str, jax.Array], design_plant: Plant,
       flown: the plants flown with those gains, fields (P,) (P = 1 for nominal tuning; sampled
         plants for robust tuning).
       scenario: one `Scenario`.
+      env: None (the laboratory, `smooth_rollout`) or one `Environment` (scalar leaves) flown
+        once per seed (`smooth_rollout_env`), the seeds reduced by `problem.risk`.
+      seeds: (S,) int32 Monte Carlo seeds (with `env`; they replace `env.seed`).
 
     Returns:
       `Evaluation`; differentiable in theta (`jax.grad(lambda th: evaluate(...).value)`).
     """
     poles = problem.param.poles(theta)
     K = design(design_plant, problem.controller, poles, problem.model).K
+    if env is not None:
+        return _evaluate_env(problem, K, flown, scenario, env, seeds)
     fly = lambda p: smooth_rollout(p, K, scenario, problem.controller, problem.schedule)  # noqa: E731
     if flown.batch_shape == (1,):  # one plant: no vmap (it doubles the gradient's compile time)
         per = jax.tree.map(lambda a: a[None], fly(jax.tree.map(lambda a: a[0], flown)))
@@ -205,14 +264,33 @@ def evaluate(problem: Problem, theta: dict[str, jax.Array], design_plant: Plant,
         per = jax.vmap(fly)(flown)
     vals = combine_metrics(problem, per)
     value = jnp.mean(vals) if problem.reduce == "mean" else _smooth_max(vals, problem.reduce_beta)
-    return Evaluation(value=value, metrics=per)
+    return Evaluation(value=value, metrics=per, outcomes=vals[:, None])
 
 
-def objective_fn(problem: Problem, design_plant: Plant, flown: Plant, scenario: Scenario):
+def _evaluate_env(problem: Problem, K: dict[str, jax.Array], flown: Plant, scenario: Scenario, env: Environment,
+                  seeds: jax.Array) -> Evaluation:
+    """`evaluate` in an environment: plants x seeds rollouts, seeds reduced by the risk measure."""
+    if seeds is None:
+        raise ValueError("evaluate: an environment needs seeds, (S,) int32; found None")
+
+    def fly(p, seed):
+        return smooth_rollout_env(p, K, scenario, problem.controller, env.replace(seed=seed), problem.schedule,
+                                  problem.augment)
+
+    per = jax.vmap(lambda p: jax.vmap(lambda sd: fly(p, sd))(seeds))(flown)  # (P, S)
+    vals = combine_metrics(problem, per)
+    per_plant = risk(vals, problem.risk, problem.cvar_alpha, problem.cvar_weight)
+    value = jnp.mean(per_plant) if problem.reduce == "mean" else _smooth_max(per_plant, problem.reduce_beta)
+    metrics = jax.tree.map(lambda a: jnp.mean(a.astype(vals.dtype), axis=1), per)
+    return Evaluation(value=value, metrics=metrics, outcomes=vals)
+
+
+def objective_fn(problem: Problem, design_plant: Plant, flown: Plant, scenario: Scenario,
+                 env: Environment | None = None, seeds: jax.Array | None = None):
     """theta -> (value, Evaluation), the shape `jax.value_and_grad(..., has_aux=True)` wants."""
 
     def f(theta):
-        ev = evaluate(problem, theta, design_plant, flown, scenario)
+        ev = evaluate(problem, theta, design_plant, flown, scenario, env, seeds)
         return ev.value, ev
 
     return f
@@ -236,4 +314,4 @@ def sample_plants(nominal: Plant, key: jax.Array, n: int, spread: dict[str, floa
 
 
 __all__ = ["METRICS", "Evaluation", "Problem", "Scales", "Schedule", "SmoothMetrics", "Weights", "combine_metrics",
-           "evaluate", "objective_fn", "sample_plants", "smooth_rollout"]
+           "evaluate", "objective_fn", "sample_plants", "smooth_rollout", "smooth_rollout_env"]

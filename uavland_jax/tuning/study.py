@@ -110,7 +110,7 @@ def history_frame(logs: list[IterLog], param: Parametrization) -> pd.DataFrame:
 
 def tune(problem: Problem, design_plant: Plant, flown: Plant, scenario: Scenario, settings: TunerSettings,
          starts: int = 4, key: jax.Array | None = None, include_paper: bool = True,
-         callback: Any = None) -> TuneResult:
+         callback: Any = None, env: Any = None, seeds: jax.Array | None = None) -> TuneResult:
     """Tune the poles of `problem.param` from `starts` starts at once (vmapped).
 
     With `settings.strategy == "screen"` (screen-then-refine, `tuning.screen`): screen
@@ -130,6 +130,7 @@ def tune(problem: Problem, design_plant: Plant, flown: Plant, scenario: Scenario
       key: PRNG key of the screen or the random starts (default key 0); the result is a
         deterministic function of it.
       callback: callback(i, IterLog) after each iteration.
+      env, seeds: an `Environment` and its (S,) Monte Carlo seeds (`objective.evaluate`), or None.
 
     Returns:
       `TuneResult`.
@@ -142,7 +143,8 @@ def tune(problem: Problem, design_plant: Plant, flown: Plant, scenario: Scenario
     if settings.strategy == "screen":
         screen_theta = screen_points(problem.param, settings.screen_size(starts), key, settings.screen_sampler)
         chunk_s: list[float] = []
-        screen_values = value_batch(problem, design_plant, flown, scenario, screen_theta, timings=chunk_s)
+        screen_values = value_batch(problem, design_plant, flown, scenario, screen_theta, timings=chunk_s, env=env,
+                                    seeds=seeds)
         screen_compile = chunk_s[0] - (float(np.mean(chunk_s[1:])) if len(chunk_s) > 1 else 0.0)
         take = best_indices(screen_values, starts - 1 if include_paper else starts)
         theta0 = jax.tree.map(lambda a: a[take], screen_theta)
@@ -162,7 +164,8 @@ def tune(problem: Problem, design_plant: Plant, flown: Plant, scenario: Scenario
         if callback is not None:
             callback(i, log)
 
-    state, logs = run(_tuner(problem, settings), theta0, iters, cb, (design_plant, flown, scenario))
+    data = data_args(design_plant, flown, scenario, env, seeds)
+    state, logs = run(_tuner(problem, settings), theta0, iters, cb, data)
     wall = time.perf_counter() - t0
     n_iter = len(logs)
     # the first iteration compiles; what it would have cost warm is the mean of the others
@@ -186,26 +189,34 @@ def _tuner(problem: Problem, settings: TunerSettings):
     """One tuner per (problem, settings), the data passed as args: repeated `tune` calls reuse its
     compiled update (`tuner.run`)."""
 
-    def fun(theta, design_plant, flown, scenario):
-        ev = evaluate(problem, theta, design_plant, flown, scenario)
+    def fun(theta, design_plant, flown, scenario, env=None, seeds=None):
+        ev = evaluate(problem, theta, design_plant, flown, scenario, env, seeds)
         return ev.value, ev
 
     return make_tuner(fun, settings)
 
 
+def data_args(design_plant: Plant, flown: Plant, scenario: Scenario, env: Any = None, seeds: Any = None) -> tuple:
+    """The objective's data as the tuner passes them (`_tuner`'s fun): the environment and its seeds
+    only where there is one, so that the laboratory objective keeps its compiled form."""
+    return (design_plant, flown, scenario) if env is None else (design_plant, flown, scenario, env, seeds)
+
+
 @functools.cache
-def _values_fn(problem: Problem):
+def _values_fn(problem: Problem, n_args: int = 3):
     """One jitted, vmapped forward objective per problem (cached: repeated searches reuse it)."""
-    return jax.jit(jax.vmap(lambda th, dp, fl, sc: evaluate(problem, th, dp, fl, sc).value,
-                            in_axes=(0, None, None, None)))
+    return jax.jit(jax.vmap(lambda th, *data: evaluate(problem, th, *data).value, in_axes=(0,) + (None,) * n_args))
 
 
 def value_batch(problem: Problem, design_plant: Plant, flown: Plant, scenario: Scenario, theta: dict,
-                chunk: int = 16, timings: list[float] | None = None) -> np.ndarray:
+                chunk: int = 16, timings: list[float] | None = None, env: Any = None,
+                seeds: jax.Array | None = None) -> np.ndarray:
     """Objective values of many theta (leading axis N), forward only, in vmapped chunks of `chunk`.
 
-    `timings`, if given, receives each chunk's wall time [s] (the first one compiles)."""
-    fn = _values_fn(problem)
+    `timings`, if given, receives each chunk's wall time [s] (the first one compiles); `env`, `seeds`
+    as `tune`."""
+    data = data_args(design_plant, flown, scenario, env, seeds)
+    fn = _values_fn(problem, len(data))
     n = next(iter(theta.values())).shape[0]
     out = []
     for i in range(0, n, chunk):
@@ -214,7 +225,7 @@ def value_batch(problem: Problem, design_plant: Plant, flown: Plant, scenario: S
         size = next(iter(part.values())).shape[0]
         if size < chunk:  # pad so that every chunk has one shape (one compilation)
             part = {ax: jnp.concatenate([a, jnp.repeat(a[-1:], chunk - size, 0)]) for ax, a in part.items()}
-        out.append(np.asarray(fn(part, design_plant, flown, scenario))[:size])
+        out.append(np.asarray(fn(part, *data))[:size])
         if timings is not None:
             timings.append(time.perf_counter() - t0)
     return np.concatenate(out)
@@ -231,13 +242,15 @@ class SearchResult(NamedTuple):
 
 
 def random_search(problem: Problem, design_plant: Plant, flown: Plant, scenario: Scenario, n: int,
-                  key: jax.Array, chunk: int = 16, timings: list[float] | None = None) -> SearchResult:
+                  key: jax.Array, chunk: int = 16, timings: list[float] | None = None, env: Any = None,
+                  seeds: jax.Array | None = None) -> SearchResult:
     """The baseline: n poles uniform in the parametrisation's box, the best by the same objective.
 
-    `timings`, if given, receives each chunk's wall time [s] (`value_batch`)."""
+    `timings`, if given, receives each chunk's wall time [s] (`value_batch`); `env`, `seeds` as
+    `tune` (each of the n evaluations flies every seed, as each of the tuner's does)."""
     t0 = time.perf_counter()
     theta = problem.param.sample(key, (n,))
-    values = value_batch(problem, design_plant, flown, scenario, theta, chunk, timings)
+    values = value_batch(problem, design_plant, flown, scenario, theta, chunk, timings, env, seeds)
     i = int(np.argmin(np.where(np.isfinite(values), values, np.inf)))
     best = jax.tree.map(lambda a: a[i], theta)
     return SearchResult(theta=best, poles=all_poles(problem.param, best), value=float(values[i]), values=values,
@@ -336,6 +349,9 @@ def tune_config(cfg: Any, out: str, log: Any = print) -> pd.DataFrame:
     Files: `tuned.json` (tuned and paper poles, gains, objective values, timings), `history.parquet`
     (`TuneResult.history`), `evaluation.parquet` / `evaluation.md` (paper vs tuned poles: the
     objective and a fresh hinge-level rollout, plus MJX rows with `eval.mjx`), `convergence.png`.
+    With `[environment]` the objective flies the training seeds, and `robust.parquet` /
+    `robust.md` compare the paper's poles, the tuned poles and a random search with as many
+    objective evaluations on fresh seeds (`tuning.robust`).
 
     Returns:
       The evaluation table.
@@ -347,17 +363,36 @@ def tune_config(cfg: Any, out: str, log: Any = print) -> pd.DataFrame:
     key = jax.random.PRNGKey(cfg.seed)
     k_start, k_plants = jax.random.split(key)
     flown = sample_plants(plant, k_plants, cfg.robust.n, cfg.robust.spread)
+    env = cfg.build_environment(cfg.objective.dt) if cfg.environment is not None else None
+    seeds = cfg.train_seeds() if env is not None else None
 
     def progress(i, lg):
         if i % 10 == 0 or bool(np.all(lg.done)):
             log(f"iter {i:4d}  best {np.nanmin(lg.best_value):.5g}  values {np.array2string(lg.value, precision=4)}")
 
     res = tune(problem, plant, flown, scenario, cfg.settings(), cfg.optimizer.starts, k_start,
-               cfg.optimizer.include_paper, progress)
+               cfg.optimizer.include_paper, progress, env, seeds)
     res.history.to_parquet(os.path.join(out, "history.parquet"), index=False)
 
     paper_poles = {ax: jnp.asarray(p, jnp.complex128) for ax, p in PAPER_POLES[cfg.controller].items()}
-    paper_value = float(evaluate(problem, problem.param.paper_theta(), plant, flown, scenario).value)
+    paper_value = float(evaluate(problem, problem.param.paper_theta(), plant, flown, scenario, env, seeds).value)
+    robust_summary = None
+    if env is not None:
+        from uavland_jax.tuning.robust import format_robust, robust_evaluation
+
+        rs = random_search(problem, plant, flown, scenario, res.evals, jax.random.fold_in(key, 2), env=env,
+                           seeds=seeds)
+        robust = robust_evaluation(cfg, problem, plant, flown, scenario, {
+            "paper": (problem.param.paper_theta(), paper_value, 0), "tuned": (res.theta, res.value, res.evals),
+            "random search": (rs.theta, rs.value, res.evals)})
+        robust.to_parquet(os.path.join(out, "robust.parquet"), index=False)
+        with open(os.path.join(out, "robust.md"), "w") as f:
+            f.write(f"Fresh seeds {int(robust['fresh_seed_first'][0])}..{int(robust['fresh_seed_last'][0])} "
+                    f"(training seeds {int(seeds[0])}..{int(seeds[-1])}); risk {cfg.objective.risk}, "
+                    f"alpha {cfg.objective.cvar_alpha}\n\n")
+            f.write(format_robust(robust))
+        log(format_robust(robust))
+        robust_summary = robust.to_dict("records")
     eval_scenario = cfg.make_scenario(cfg.eval.timeout)
     rows = []
     for name, poles, value in (("paper", paper_poles, paper_value), ("tuned", res.poles, res.value)):
@@ -390,8 +425,11 @@ def tune_config(cfg: Any, out: str, log: Any = print) -> pd.DataFrame:
         "iterations": int(res.history["iter"].max()) + 1, "device": jax.devices()[0].device_kind,
         "config": cfg.model_dump(mode="json"),
     }
+    if robust_summary is not None:
+        summary["train_seeds"] = [int(seeds[0]), int(seeds[-1])]
+        summary["robust"] = robust_summary
     with open(os.path.join(out, "tuned.json"), "w") as f:
-        json.dump(summary, f, indent=2)
+        json.dump(summary, f, indent=2, default=str)
     stored = pd.read_parquet(os.path.join(out, "history.parquet"))
     ax = plot_convergence(stored, paper_value=paper_value,
                           screen_value=float(np.min(res.screen_values)) if res.screen_values.size else None)
