@@ -15,6 +15,23 @@ tuned and the random-search poles in a fresh event-based rollout of the Section 
     python benchmarks/bench_tune.py --starts 4 --iters 40 --horizon 12 --mjx-t-max 25 --out reports/tune/bench_tune.md
 
 Writes a markdown table to `--out` and the same rows as JSON beside it (`.json`).
+
+Plant-grid mode (`--grid N`): N AR.Drone variants (a Sobol' sample of hinge length l in
+[0.10, 0.25] m and mass m in [0.40, 0.56] kg) each tune their own poles at once with
+`tuning.tune_grid` (plants x starts vmapped, one compile), `--starts` x `--iters` each at the hinge
+level, for the first of `--cases`; reported: wall time (compilation included) and warm time, and
+the per-plant throughput, plants / wall s. Beside it the same plants tuned one after another with
+`tuning.tune` (`--seq-plants` of them, default 3, with `--seq-iters` iterations, default 6): the
+per-plant warm time of the later ones (the first compiles), scaled by iters / seq-iters to the
+full iteration count (screen and refinement both grow linearly with it at a fixed screen
+fraction) is the extrapolated sequential per-plant time; the ratio is stated as measured on
+this device against that extrapolation, or against a sequential baseline from another device's
+JSON (`--seq-baseline`, for the GPU run against the 2-core CPU's):
+
+    python benchmarks/bench_tune.py --grid 16 --starts 6 --iters 6 --seq-plants 3 --seq-iters 6 \
+        --cases decoupling --out reports/tune/bench_tune_grid_cpu.md           # 2-core CPU baseline
+    python benchmarks/bench_tune.py --grid 1024 --starts 6 --iters 60 --seq-plants 0 --cases decoupling \
+        --seq-baseline reports/tune/bench_tune_grid_cpu.json --out reports/tune/bench_tune_grid_gpu.md
 """
 
 from __future__ import annotations
@@ -225,6 +242,92 @@ def table(rows: list[dict], args: argparse.Namespace) -> str:
     return "\n".join(lines) + "\n"
 
 
+def grid_plants(n: int, seed: int = 0):
+    """n AR.Drone variants: a scrambled Sobol' sample of l in [0.10, 0.25] m and m in [0.40, 0.56] kg."""
+    from uavland_jax.sweep.sampling import unit_table
+
+    u = unit_table("sobol", n, 2, seed)
+    base = Plant.ardrone()
+    fields = {f: np.full(n, float(getattr(base, f))) for f in base.__dataclass_fields__}
+    fields["l"] = 0.10 + 0.15 * u[:, 0]
+    fields["m"] = 0.40 + 0.16 * u[:, 1]
+    return Plant(**{k: jax.numpy.asarray(v) for k, v in fields.items()})
+
+
+def run_grid(args: argparse.Namespace) -> dict:
+    """The plant-grid mode (module docstring): one batched run and the sequential baseline."""
+    from uavland_jax.tuning import tune_grid
+
+    name = args.cases[0]
+    controller, model, kw = CASES[name]
+    scenario = Scenario.default()
+    param = Parametrization.create(controller, **kw)
+    problem = Problem(param=param, model=model,
+                      schedule=Schedule(segment_time=args.horizon / scenario.n_setpoints, dt=args.dt),
+                      weights=Weights(t_settle=1.0, mse_pos=1.0, mse_att=1.0, peak_acc=args.peak_acc_weight,
+                                      path_dev=args.path_weight), scales=Scales(), combine=args.combine)
+    settings = TunerSettings(learning_rate=args.lr, iters=args.iters, patience=args.patience, strategy=args.strategy,
+                             screen_fraction=args.screen_fraction, screen_sampler=args.screen_sampler)
+    key = jax.random.PRNGKey(args.seed)
+    plants = grid_plants(args.grid, args.seed)
+    flown = jax.tree.map(lambda a: a[:, None], plants)
+    row = {"case": name, "device": jax.devices()[0].device_kind, "platform": jax.devices()[0].platform,
+           "plants": args.grid, "starts": args.starts, "iters": args.iters, "strategy": args.strategy,
+           "horizon_s": args.horizon, "dt": args.dt}
+    res = tune_grid(problem, plants, flown, scenario, settings, args.starts, key)
+    jax.block_until_ready(res.theta)
+    row.update(grid_wall_s=res.wall_s, grid_compile_s=res.compile_s, grid_warm_s=res.warm_s,
+               grid_iterations=int(res.best_history.shape[0]), grid_evals=int(np.sum(res.evals)),
+               grid_plants_per_s=args.grid / res.wall_s, grid_plants_per_warm_s=args.grid / res.warm_s)
+    print(f"grid: {args.grid} plants in {res.wall_s:.1f} s ({res.compile_s:.1f} s compiling)", flush=True)
+    if args.seq_plants > 0:
+        seq_settings = dataclasses.replace(settings, iters=args.seq_iters)
+        times = []
+        for g in range(args.seq_plants):
+            p = jax.tree.map(lambda a, g=g: a[g], plants)
+            t0 = time.perf_counter()
+            tune(problem, p, jax.tree.map(lambda a: a[None], p), scenario, seq_settings, args.starts, key)
+            times.append(time.perf_counter() - t0)
+        warm = float(np.mean(times[1:])) if len(times) > 1 else float("nan")
+        per_plant = warm * args.iters / args.seq_iters
+        row.update(seq_plants=args.seq_plants, seq_iters=args.seq_iters, seq_times_s=times,
+                   seq_first_s=times[0], seq_warm_per_plant_s=warm, seq_per_plant_s_extrapolated=per_plant,
+                   seq_plants_per_s=1.0 / per_plant, seq_device=row["device"])
+    elif args.seq_baseline:
+        with open(args.seq_baseline) as f:
+            base = json.load(f)["grid"]
+        row.update({k: base[k] for k in ("seq_plants", "seq_iters", "seq_warm_per_plant_s", "seq_first_s")},
+                   seq_per_plant_s_extrapolated=base["seq_warm_per_plant_s"] * args.iters / base["seq_iters"],
+                   seq_device=f"{base['device']} ({args.seq_baseline})")
+        row["seq_plants_per_s"] = 1.0 / row["seq_per_plant_s_extrapolated"]
+    if "seq_plants_per_s" in row:
+        row["ratio_wall"] = row["grid_plants_per_s"] / row["seq_plants_per_s"]
+    return row
+
+
+def grid_table(row: dict) -> str:
+    lines = [f"# bench_tune --grid: {row['plants']} plants tuned at once ({row['platform']}: {row['device']})", "",
+             f"Case {row['case']}, hinge level, {row['starts']} starts x {row['iters']} iterations per plant "
+             f"(strategy {row['strategy']}), objective horizon {row['horizon_s']} s at dt {row['dt']} s; plants: "
+             "a Sobol' sample of l in [0.10, 0.25] m x m in [0.40, 0.56] kg.", "",
+             "| quantity | value |", "| --- | --- |",
+             f"| batched: wall, compilation included [s] | {row['grid_wall_s']:.2f} |",
+             f"| batched: compilation [s] | {row['grid_compile_s']:.2f} |",
+             f"| batched: warm [s] | {row['grid_warm_s']:.2f} |",
+             f"| batched: iterations run | {row['grid_iterations']} |",
+             f"| batched: plants / wall s | {row['grid_plants_per_s']:.4g} |",
+             f"| batched: plants / warm s | {row['grid_plants_per_warm_s']:.4g} |"]
+    if "seq_plants_per_s" in row:
+        lines += [f"| sequential ({row['seq_device']}): measured per-plant warm time at {row['seq_iters']} "
+                  f"iterations, mean of {row['seq_plants'] - 1} plants after the first [s] | "
+                  f"{row['seq_warm_per_plant_s']:.3f} |",
+                  f"| sequential: per-plant time extrapolated to {row['iters']} iterations (x {row['iters']} / "
+                  f"{row['seq_iters']}) [s] | {row['seq_per_plant_s_extrapolated']:.3f} |",
+                  f"| sequential: plants / s (extrapolated) | {row['seq_plants_per_s']:.4g} |",
+                  f"| ratio: batched plants / wall s over sequential plants / s | {row['ratio_wall']:.3g} |"]
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: list[str] | None = None) -> list[dict]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--starts", type=int, default=4, help="tuner starts run at once (start 0: the paper's poles)")
@@ -247,8 +350,24 @@ def main(argv: list[str] | None = None) -> list[dict]:
     ap.add_argument("--mjx-t-max", type=float, default=0.0,
                     help="also fly paper and tuned poles on the full arm system (MJX) for this horizon [s]; 0: off")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--grid", type=int, default=0, help="plant-grid mode: tune this many plants at once (0: off)")
+    ap.add_argument("--seq-plants", type=int, default=3, help="grid mode: plants tuned one after another (0: none)")
+    ap.add_argument("--seq-iters", type=int, default=6, help="grid mode: iterations of the sequential runs")
+    ap.add_argument("--seq-baseline", default=None, help="grid mode: a grid JSON whose sequential figures to use")
     ap.add_argument("--out", default="reports/bench_tune.md", help="markdown table; rows also to <out>.json")
     args = ap.parse_args(argv)
+
+    if args.grid:
+        row = run_grid(args)
+        text = grid_table(row)
+        print(text)
+        os.makedirs(os.path.dirname(args.out) or ".", exist_ok=True)
+        with open(args.out, "w") as f:
+            f.write(text)
+        with open(os.path.splitext(args.out)[0] + ".json", "w") as f:
+            json.dump({"args": vars(args), "grid": row}, f, indent=2, default=str)
+        print(f"wrote {args.out}")
+        return [row]
 
     rows = []
     for name in args.cases:

@@ -547,7 +547,20 @@ TUNE_DESCRIPTIONS: dict[str, str] = {
     ".controller": "The controller whose poles are tuned.",
     ".model": "Linear model the gains are designed on ([models](models.md)).",
     ".seed": "Seed of the random starts and the screen.",
-    ".plant": "Plant fields overriding `Plant.ardrone()`: the nominal plant.",
+    ".plant": "Plant fields overriding `Plant.ardrone()`: the nominal plant. A field given as a sweep "
+              "spec (`values`, `linspace`, `logspace`, `uniform`, `log_uniform`) makes a design space "
+              "whose every point tunes its own poles ([design spaces](#tuning-a-design-space)).",
+    ".sampling": "Draws of the random axes of a design space: `[sampling]`.",
+    ".environment": "Deck, wind, limits and sensing, flown once per Monte Carlo seed "
+                    "([robust tuning](#robust-tuning-in-an-environment)); omitted: the laboratory.",
+    "sampling.n": "Draws of the random axes, each met by every grid point (0: no random axes).",
+    "sampling.method": "How the random axes are drawn: `uniform`, `sobol` or `lhs`.",
+    "objective.risk": "Over the Monte Carlo seeds of a plant: `mean`, `mean_cvar` (mean + cvar_weight "
+                      "CVaR) or `cvar`.",
+    "objective.cvar_alpha": "CVaR level: the mean of the worst 1 - alpha of the seeds.",
+    "objective.cvar_weight": "Weight of the CVaR in `mean_cvar`.",
+    "objective.augment": "Controller additions flown in the environment (base-motion compensation, "
+                         "disturbance observer).",
     ".scenario": "The Section IV experiment: `[scenario]`.",
     ".poles": "The pole parametrisation: `[poles]`.",
     ".objective": "The smooth objective: `[objective]`.",

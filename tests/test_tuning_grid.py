@@ -26,7 +26,7 @@ seed = 2
 [plant]
 l = { values = [0.12, 0.2, 0.16] }
 m = { values = [0.45] }
-J_xx = 0.0049
+k_phi = 0.3
 [scenario]
 setpoints = [[0.75, 0.05, 0.55], [0.7, 0.1, 0.5]]
 [poles]
@@ -62,7 +62,7 @@ def grid_run(tmp_path_factory):
     k_start, k_plants = jax.random.split(key)
     alone = []
     for l_ in cfg.space_points()["l"]:
-        plant = Plant.ardrone(l=float(l_), m=0.45, J_xx=0.0049)
+        plant = Plant.ardrone(l=float(l_), m=0.45, k_phi=0.3)
         flown = sample_plants(plant, k_plants, cfg.robust.n, cfg.robust.spread)
         alone.append(tune(cfg.problem(), plant, flown, cfg.make_scenario(), cfg.settings(), cfg.optimizer.starts,
                           k_start, cfg.optimizer.include_paper))

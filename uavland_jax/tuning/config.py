@@ -344,7 +344,7 @@ class TuneConfig(_Model):
     controller: Literal[CONTROLLERS]
     model: Literal["paper", "exact"] = "paper"
     seed: Int = 0
-    plant: dict[str, Any] = Field(default_factory=dict)
+    plant: dict[str, Number | dict[str, Any]] = Field(default_factory=dict)
     sampling: SamplingConfig = SamplingConfig()
     environment: EnvironmentTable | None = None
     scenario: ScenarioConfig = ScenarioConfig()
