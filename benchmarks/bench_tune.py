@@ -290,13 +290,18 @@ def run_grid(args: argparse.Namespace) -> dict:
             times.append(time.perf_counter() - t0)
         warm = float(np.mean(times[1:])) if len(times) > 1 else float("nan")
         per_plant = warm * args.iters / args.seq_iters
+        # the host's load during the sequential runs: on a shared CPU it slows them, which the
+        # extrapolated sequential figure (and so the ratio against it) would carry
+        row["seq_loadavg_1min"] = os.getloadavg()[0]
+        row["seq_host_cores"] = os.cpu_count()
         row.update(seq_plants=args.seq_plants, seq_iters=args.seq_iters, seq_times_s=times,
                    seq_first_s=times[0], seq_warm_per_plant_s=warm, seq_per_plant_s_extrapolated=per_plant,
                    seq_plants_per_s=1.0 / per_plant, seq_device=row["device"])
     elif args.seq_baseline:
         with open(args.seq_baseline) as f:
             base = json.load(f)["grid"]
-        row.update({k: base[k] for k in ("seq_plants", "seq_iters", "seq_warm_per_plant_s", "seq_first_s")},
+        row.update({k: base.get(k) for k in ("seq_plants", "seq_iters", "seq_warm_per_plant_s", "seq_first_s",
+                                             "seq_loadavg_1min", "seq_host_cores")},
                    seq_per_plant_s_extrapolated=base["seq_warm_per_plant_s"] * args.iters / base["seq_iters"],
                    seq_device=f"{base['device']} ({args.seq_baseline})")
         row["seq_plants_per_s"] = 1.0 / row["seq_per_plant_s_extrapolated"]
@@ -324,6 +329,8 @@ def grid_table(row: dict) -> str:
                   f"| sequential: per-plant time extrapolated to {row['iters']} iterations (x {row['iters']} / "
                   f"{row['seq_iters']}) [s] | {row['seq_per_plant_s_extrapolated']:.3f} |",
                   f"| sequential: plants / s (extrapolated) | {row['seq_plants_per_s']:.4g} |",
+                  f"| sequential: host cores, 1-min load average during the runs | {row.get('seq_host_cores')}, "
+                  f"{row.get('seq_loadavg_1min')} |",
                   f"| ratio: batched plants / wall s over sequential plants / s | {row['ratio_wall']:.3g} |"]
     return "\n".join(lines) + "\n"
 

@@ -36,6 +36,7 @@ sigma = [1.0, 8.0]
 segment_time = 0.8
 dt = 0.01
 settle_width = 0.005
+remat = false              # the same values; a simpler adjoint to compile
 [optimizer]
 learning_rate = 0.2
 iters = 5

@@ -67,8 +67,8 @@ def tuned_maps(df: pd.DataFrame, x: str, y: str, columns: Sequence[str] | None =
 
 def write_tuned_maps(folder: str, x: str | None = None, y: str | None = None) -> list[str]:
     """Draw `tuned_maps` from `folder/grid.parquet` into `folder/maps.png` (the first two swept
-    axes unless x, y are given; with one swept axis, the poles and the gain against it into
-    `folder/lines.png`). Returns the files written."""
+    axes with more than one value, unless x, y are given; with one such axis, the poles and the
+    gain against it into `folder/lines.png`). Returns the files written."""
     import json
 
     import matplotlib
@@ -76,7 +76,7 @@ def write_tuned_maps(folder: str, x: str | None = None, y: str | None = None) ->
     matplotlib.use("Agg")
     df = pd.read_parquet(os.path.join(folder, "grid.parquet"))
     with open(os.path.join(folder, "tuned.json")) as f:
-        names = json.load(f)["axes"]
+        names = [n for n in json.load(f)["axes"] if df[n].nunique() > 1]  # the axes that vary
     if len(names) >= 2 or (x and y):
         x, y = x or names[0], y or names[1]
         drawn = tuned_maps(df, x, y)
