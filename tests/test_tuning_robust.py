@@ -68,12 +68,13 @@ def test_environment_table_of_a_tuning_config():
 
 
 def test_objective_over_seeds_is_the_risk_of_the_per_seed_objectives():
-    """Three seeds of a gusty, turbulent wind (no deck, a cheap compile), forward only: the seeds
-    realise different turbulence, and the value is the risk measure of the per-seed outcomes."""
+    """Three seeds of measurement noise (the cheapest random part to compile: no deck, no wind),
+    forward only: the seeds realise different noise, and the value is the risk measure of the
+    per-seed outcomes."""
     cfg = parse_config({
         "name": "x", "controller": "model_free", "seed": 0,
         "scenario": {"setpoints": [[0.75, 0.05, 0.55]]},
-        "environment": {"seeds": 3, "wind": {"speed": 6.0, "turbulence": {"W20": 8.0, "height": 10.0}}},
+        "environment": {"seeds": 3, "sensing": {"noise": {"position": 0.002, "angle_deg": 0.2}}},
         "objective": {"segment_time": 1.0, "dt": 0.01, "risk": "cvar", "cvar_alpha": 0.5},
         "optimizer": {"strategy": "starts"}})
     problem = cfg.problem()

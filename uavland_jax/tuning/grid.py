@@ -333,7 +333,8 @@ def tune_grid_config(cfg: Any, out: str, log: Any = print) -> pd.DataFrame:
                     cfg.optimizer.include_paper, env, seeds, env_per_plant, progress)
     data = data_args(design_plants, flown, scenario, env, seeds)
     paper_theta = {ax: jnp.broadcast_to(v, (1, *v.shape)) for ax, v in problem.param.paper_theta().items()}
-    paper_value = grid_values(problem, data, _data_axes(env, env_per_plant), paper_theta, chunk=1)[:, 0]
+    # padded to the screen's chunk of 16: the screen's compiled program evaluates it
+    paper_value = grid_values(problem, data, _data_axes(env, env_per_plant), paper_theta)[:, 0]
     eval_sc = cfg.make_scenario(cfg.eval.timeout)
     paper_poles = {ax: jnp.broadcast_to(jnp.asarray(p, jnp.complex128), (G, len(p)))
                    for ax, p in PAPER_POLES[cfg.controller].items()}
