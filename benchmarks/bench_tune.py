@@ -28,10 +28,16 @@ fraction) is the extrapolated sequential per-plant time; the ratio is stated as 
 this device against that extrapolation, or against a sequential baseline from another device's
 JSON (`--seq-baseline`, for the GPU run against the 2-core CPU's):
 
-    python benchmarks/bench_tune.py --grid 16 --starts 6 --iters 6 --seq-plants 3 --seq-iters 6 \
+    python benchmarks/bench_tune.py --grid 4 --starts 6 --iters 6 --patience 60 --seq-plants 3 --seq-iters 6 \
         --cases decoupling --out reports/tune/bench_tune_grid_cpu.md           # 2-core CPU baseline
-    python benchmarks/bench_tune.py --grid 1024 --starts 6 --iters 60 --seq-plants 0 --cases decoupling \
-        --seq-baseline reports/tune/bench_tune_grid_cpu.json --out reports/tune/bench_tune_grid_gpu.md
+    python benchmarks/bench_tune.py --grid 1024 --starts 6 --iters 60 --patience 60 --seq-plants 0 \
+        --cases decoupling --seq-baseline reports/tune/bench_tune_grid_cpu.json \
+        --out reports/tune/bench_tune_grid_gpu.md
+
+`--patience` at least `--iters` turns early stopping off on both sides, so that every plant runs
+every iteration and the linear extrapolation holds. The sequential table row states the host's
+core count and load average during the sequential runs: on a shared host they are slowed, and
+the ratio against them overstated.
 """
 
 from __future__ import annotations
