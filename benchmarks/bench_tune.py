@@ -299,7 +299,7 @@ def run_grid(args: argparse.Namespace) -> dict:
         # the host's load during the sequential runs: on a shared CPU it slows them, which the
         # extrapolated sequential figure (and so the ratio against it) would carry
         row["seq_loadavg_1min"] = os.getloadavg()[0]
-        row["seq_host_cores"] = os.cpu_count()
+        row["seq_host_cores"] = len(os.sched_getaffinity(0))  # the cores this process may run on (taskset)
         row.update(seq_plants=args.seq_plants, seq_iters=args.seq_iters, seq_times_s=times,
                    seq_first_s=times[0], seq_warm_per_plant_s=warm, seq_per_plant_s_extrapolated=per_plant,
                    seq_plants_per_s=1.0 / per_plant, seq_device=row["device"])
