@@ -22,7 +22,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from uavland_jax import expressions
-from uavland_jax.sweep import ConfigError, load, load_summary, parse, run, storage
+from uavland_jax.sweep import ConfigError, Programs, load, load_summary, parse, run, storage
 from uavland_jax.sweep.storage import ResultsError
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -36,6 +36,9 @@ SMALL = {
                 "best": {"by": "alpha", "k": 2}},
 }
 FOLDERS = ("chunks", "summary", "best")
+# the compiled programs of SMALL, kept across this module's runs and resumes (`runner.Programs`):
+# every test here runs the same sweep, which needs compiling once
+PROGRAMS = Programs()
 
 
 def quiet(_line: str) -> None:
@@ -45,7 +48,7 @@ def quiet(_line: str) -> None:
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
     out = tmp_path_factory.mktemp("ref") / "res"
-    run(parse(SMALL), out, log=quiet, tty=False)
+    run(parse(SMALL), out, log=quiet, tty=False, programs=PROGRAMS)
     return out
 
 
@@ -139,7 +142,7 @@ def test_damaged_files_are_refused_by_name_and_resume_repairs_them(reference, re
         assert len(problems) == 1 and problems[0].startswith(str(bad)), (kind, problems)
         untouched = {p: p.stat().st_mtime_ns for d in FOLDERS for p in (out / d).iterdir() if p != bad}
         lines = []
-        run(config, out, resume=True, log=lines.append, tty=False)
+        run(config, out, resume=True, log=lines.append, tty=False, programs=PROGRAMS)
         moved = list((out / storage.DAMAGED / folder).iterdir())
         assert len(moved) == 1 and moved[0].name.startswith(bad.name), (kind, moved)
         assert any(str(bad) in line and "moved to" in line for line in lines)
@@ -190,7 +193,7 @@ def test_format_1_folders_still_load_and_resume(reference, ref_frames, tmp_path)
     shutil.copyfile(out / "chunks" / "part-000000.parquet", out / "chunks" / "part-000001.parquet")
     with pytest.raises(ResultsError, match="part-000001.parquet: designs 0..3, expected each of 4..7"):
         load(out)
-    run(parse(SMALL), out, resume=True, log=quiet, tty=False)
+    run(parse(SMALL), out, resume=True, log=quiet, tty=False, programs=PROGRAMS)
     pd.testing.assert_frame_equal(load(out), rows, check_exact=True)
 
 
@@ -202,7 +205,7 @@ def test_damaged_manifest_is_named(reference, tmp_path, content):
     with pytest.raises(ResultsError, match=f"{out / storage.MANIFEST}: expected a sweep manifest"):
         load(out)
     with pytest.raises(ResultsError, match="expected a sweep manifest"):
-        run(parse(SMALL), out, resume=True, log=quiet, tty=False)
+        run(parse(SMALL), out, resume=True, log=quiet, tty=False, programs=PROGRAMS)
 
 
 def test_refused_resume_names_the_changed_keys(reference):
@@ -221,7 +224,7 @@ def test_a_second_run_is_refused_naming_the_holder(reference, tmp_path):
     try:
         assert holder.stdout.readline().strip() == "held"
         with pytest.raises(ResultsError, match=f"another run is writing there \\(pid {holder.pid} on "):
-            run(parse(SMALL), out, resume=True, log=quiet, tty=False)
+            run(parse(SMALL), out, resume=True, log=quiet, tty=False, programs=PROGRAMS)
         assert f"pid {holder.pid}" in storage.lock_holder(out)
         # a temporary of the live holder stays; one of a dead process of this host goes
         live = out / "chunks" / f".part-000001.parquet.tmp-{storage._HOST}-{holder.pid}-1"
@@ -241,7 +244,7 @@ def test_a_second_run_is_refused_naming_the_holder(reference, tmp_path):
         holder.wait()
         holder.stdout.close()
     assert storage.lock_holder(out) == ""
-    m = run(parse(SMALL), out, resume=True, log=quiet, tty=False)
+    m = run(parse(SMALL), out, resume=True, log=quiet, tty=False, programs=PROGRAMS)
     assert (out / "notes.txt").read_text() == "a user's file"  # never touched
     assert len(m["runs"]) == 2  # the reference run and this resume, none lost
 
