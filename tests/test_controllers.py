@@ -82,15 +82,15 @@ def test_design_batched_loop_vmap_jit():
     batch = ul.Plant.ardrone(l=ls)
     for controller in CONTROLLERS:
         b = design(batch, controller)
-        # `design` is itself jitted: b is the jit of the batch, v the vmap, single the loop (one
-        # compile each; a jit around the jitted call would only compile the same program again)
+        # `design` is itself jitted: b is the jit of the batch, v the vmap, singles the loop (one
+        # compile each; the loop calls `design` itself, so it reuses the scalar program the other
+        # tests of the worker compiled: a jit around the jitted call would compile it again)
         v = jax.vmap(lambda p, c=controller: design(p, c))(batch.broadcast())
-        single = jax.jit(lambda p, c=controller: design(p, c))
+        singles = [design(ul.Plant.ardrone(l=float(li)), controller) for li in ls]
         for ax in b.K:
             np.testing.assert_allclose(v.K[ax], b.K[ax], rtol=1e-10, atol=1e-12)
-            for i, li in enumerate(ls):
-                np.testing.assert_allclose(single(ul.Plant.ardrone(l=float(li))).K[ax], b.K[ax][i],
-                                           rtol=1e-10, atol=1e-12)
+            for i, single in enumerate(singles):
+                np.testing.assert_allclose(single.K[ax], b.K[ax][i], rtol=1e-10, atol=1e-12)
 
 
 def test_batched_poles_broadcast_with_plant():
