@@ -30,7 +30,9 @@ EXAMPLE = dict(m=0.43861, J_xx=0.0049081, J_yy=0.0043990, J_zz=0.011441, l=0.059
 # root-scaled measure of `pole_error`: the Markov-parameter formula's error is ~eps |K| |A^j B|
 # relative to rho^k (K up to ~1e7 here); 1e-8 is 100x under POLE_TOL.
 ACHIEVED_TOL = 1e-8
-_design = jax.jit(ul.design, static_argnames=("controller", "model", "backend"))
+# `ul.design` is jitted itself (a jit around it would compile each program a second time, apart
+# from the same programs the worker's other tests compile)
+_design = ul.design
 
 
 def test_issue_example_is_ok_on_both_backends():
@@ -165,14 +167,15 @@ def test_controllable_ten_state_two_input_is_not_called_uncontrollable():
 
 
 def test_uncontrollable_random_pairs_stay_below_tol():
-    # exactly uncontrollable in exact arithmetic, hidden by a rounded similarity
+    # exactly uncontrollable in exact arithmetic, hidden by a rounded similarity; 40 pairs, as the
+    # controllable ten-state test, so that the 10-state measure's operations compile once
     rng = np.random.default_rng(9)
     for n, p in ((5, 1), (6, 2), (10, 2)):
-        A = rng.normal(size=(30, n, n)) * 10
-        B = rng.normal(size=(30, n, p))
+        A = rng.normal(size=(40, n, n)) * 10
+        B = rng.normal(size=(40, n, p))
         A[:, -2:, :-2] = 0
         B[:, -2:, :] = 0
-        T = rng.normal(size=(30, n, n))
+        T = rng.normal(size=(40, n, n))
         m = np.asarray(ctrb_measure(jnp.asarray(T @ A @ np.linalg.inv(T)), jnp.asarray(T @ B)))
         assert m.max() < CTRB_TOL, (n, p, m.max())
 
