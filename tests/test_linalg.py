@@ -76,24 +76,37 @@ def test_matmul_both_paths_match_numpy(shapes):
 
 def test_gpu_code_path_gives_the_same_designs(monkeypatch):
     """The broadcast-sum products the GPU takes, run here on the CPU: same gains and diagnostics."""
+    import jax.numpy as jnp
+
     import uavland_jax as ul
-    from uavland_jax.controllers import design
+    from uavland_jax.controllers import default_poles, design
 
     rng = np.random.default_rng(0)
-    plant = ul.Plant.ardrone(m=rng.uniform(0.3, 1.5, 6), l=rng.uniform(0.02, 0.2, 6))
+    plant = ul.Plant.ardrone(m=rng.uniform(0.3, 1.5, 6), l=rng.uniform(0.02, 0.2, 6)).broadcast()
+    # coupled on the paper's poles (rows 0-5) and on distinct x, y poles (rows 6-11, the same six
+    # plants) in one batch, so that the slow unjitted run below designs coupled once
+    twice = jax.tree.map(lambda a: jnp.concatenate([a, a]), plant)
+    paper = default_poles("coupled")
     distinct = {"x": [-2.0, -3.0, -4.0, -5.0, -6.0], "y": [-2.5, -3.0, -4.0, -5.0, -6.0]}
-    cases = [("coupled", None, 5e-3), ("coupled", distinct, 1e-9), ("decoupling", None, 5e-3)]
-    ref = [design(plant, c, p) for c, p, _ in cases]
+    poles = {ax: jnp.concatenate([jnp.broadcast_to(paper[ax], (6, 5)),
+                                  jnp.broadcast_to(jnp.asarray(distinct[ax], jnp.complex128), (6, 5))])
+             for ax in distinct}
+    # alpha of a k-fold repeated root moves by ~eps^(1/k) |root| under rounding (the paper's x, y
+    # poles are 5-fold): tight only for distinct poles (and coupled z, as on distinct x, y before)
+    paper_rows, distinct_rows = slice(0, 6), slice(6, 12)
+    coupled_tol = {"x": [(paper_rows, 5e-3), (distinct_rows, 1e-9)], "y": [(paper_rows, 5e-3), (distinct_rows, 1e-9)],
+                   "z": [(slice(None), 1e-9)]}
+    cases = [(twice, "coupled", poles, coupled_tol), (plant, "decoupling", None, None)]
+    ref = [design(pl, c, p) for pl, c, p, _ in cases]
     monkeypatch.setattr(jax, "default_backend", lambda: "gpu")
     assert linalg.matmul(np.eye(2), np.eye(2)).shape == (2, 2)
     with jax.disable_jit():  # trace afresh, with the patched backend
-        for (c, p, tol), d_ref in zip(cases, ref, strict=True):
-            d = design.__wrapped__(plant, c, p)
+        for (pl_in, c, p, tols), d_ref in zip(cases, ref, strict=True):
+            d = design.__wrapped__(pl_in, c, p)
             for ax, pl in d.placements.items():
                 r = d_ref.placements[ax]
                 np.testing.assert_allclose(pl.K, r.K, rtol=1e-9, atol=1e-12)
                 np.testing.assert_allclose(pl.coeffs_achieved, r.coeffs_achieved, rtol=1e-9, atol=1e-9)
-                # alpha of a k-fold repeated root moves by ~eps^(1/k) |root| under rounding (the paper's
-                # poles are 5-fold): tight only for distinct poles
-                np.testing.assert_allclose(pl.alpha, r.alpha, rtol=tol, atol=tol)
+                for rows, tol in (tols[ax] if tols else [(slice(None), 5e-3)]):
+                    np.testing.assert_allclose(pl.alpha[rows], r.alpha[rows], rtol=tol, atol=tol, err_msg=f"{c} {ax}")
                 np.testing.assert_array_equal(pl.reason, r.reason)
