@@ -65,13 +65,15 @@ def test_rotational_poles_need_an_attitude_disturbance():
     pr = Problem(param=par, model="paper", schedule=SCHEDULE, weights=WEIGHTS)
     th = par.paper_theta()
 
-    def value(theta, sc):
-        return evaluate(pr, theta, plant, flown, sc).value
+    # jitted, so that the two scenarios (same shapes) share one compile of the value and one of its
+    # gradient (run eagerly, every call traced and compiled its scans afresh)
+    value = jax.jit(lambda theta, sc: evaluate(pr, theta, plant, flown, sc).value)
+    grad = jax.jit(jax.grad(value))
 
-    upright = jax.grad(value)(th, Scenario.default(**SCENARIO))
+    upright = grad(th, Scenario.default(**SCENARIO))
     assert np.max(np.abs(np.asarray(upright["psi"]))) < 1e-30  # zero up to the smoothing epsilons
     tilted_sc = Scenario.default(**SCENARIO, euler0=(0.03, -0.03, 0.2))
-    tilted = jax.grad(value)(th, tilted_sc)
+    tilted = grad(th, tilted_sc)
     g = np.asarray(tilted["psi"])
     assert np.all(np.isfinite(g)) and np.max(np.abs(g)) > 1e-4
     d = jnp.asarray(g / np.linalg.norm(g))
