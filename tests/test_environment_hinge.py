@@ -4,6 +4,7 @@ compensation, constant wind (integral action, settled tilt), the disturbance obs
 saturation."""
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -47,6 +48,7 @@ def test_environment_off_is_the_rollout(controller):
 # ----------------------------------------------------------------------------- linear reference
 
 
+@functools.cache  # several tests linearise the same controller (eager jacobians, read-only results)
 def _closed_loop_parts(controller):
     """Open loop (plant + integrators) A_o (18, 18), B_o (18, 6) and the law u = F s, at hover."""
     d = _design(controller)
@@ -74,6 +76,8 @@ def _closed_loop_parts(controller):
     A = np.asarray(jax.jacfwd(f, 0)(s0, u0))
     B = np.asarray(jax.jacfwd(f, 1)(s0, u0))
     F = np.asarray(jax.jacfwd(law)(s0))
+    for x in (A, B, F):
+        x.setflags(write=False)
     return A, B, F
 
 
