@@ -27,11 +27,11 @@ import jax.numpy as jnp
 
 from uavland_jax import episode, hinge
 from uavland_jax.envelope.criterion import LIMIT_FIELDS, Criterion, Verdict, judge
-from uavland_jax.environment.hinge_level import Augment, ObserverGains, environment_level
+from uavland_jax.environment.hinge_level import Augment, ObserverGains, setup
 from uavland_jax.environment.limits import ARDRONE_TORQUE_MAX
 from uavland_jax.environment.model import Environment
 from uavland_jax.plant import Plant
-from uavland_jax.rollout import Sim, _check_controller, _resolve, hinge_path
+from uavland_jax.rollout import Sim, _check_controller, _resolve
 from uavland_jax.scenario import Scenario
 
 
@@ -69,17 +69,9 @@ class Prepared(NamedTuple):
 def prepare_hinge(plant: Plant, K: dict[str, jax.Array], scenario: Scenario, controller: str,
                   environment: Environment, sim: Sim, augment: Augment, observer: ObserverGains) -> Prepared:
     """The hinge level in an environment (`environment.hinge_level`), as `rollout_env` builds it."""
+    plant, scenario, env, path, x0, dt, level, deck_point, init = setup(plant, K, scenario, controller, environment,
+                                                                         sim, augment, observer)
     dtype = jnp.dtype(sim.dtype)
-    cast = lambda t: jax.tree.map(  # noqa: E731
-        lambda a: jnp.asarray(a, dtype) if jnp.issubdtype(jnp.asarray(a).dtype, jnp.floating) else a, t)
-    plant, K, scenario, env, obs = cast(plant), cast(K), cast(scenario), cast(environment), cast(observer)
-    track_ee = controller == "model_free"
-    x0 = hinge.hover_state(plant, scenario.r0, scenario.euler0, dtype=dtype)
-    path = hinge_path(plant, scenario, track_ee, x0)
-    dt = jnp.asarray(sim.dt, dtype)
-    level, (deck_point, init) = environment_level(plant, K, controller, path.starts[0], dt, env, augment, obs, x0.p)
-    if deck_point is not None:
-        x0 = x0._replace(v=x0.v + deck_point(jnp.zeros((), dtype)).d_dot)  # at rest on the deck
     torque_max = env.limits.torque_max if env.limits is not None else jnp.asarray(ARDRONE_TORQUE_MAX, dtype)
 
     def signals(s: Any, s1: Any, t1: Any, ap: episode.Applied) -> Signals:

@@ -279,9 +279,24 @@ def environment_level(plant: Plant, K: dict[str, jax.Array], controller: str, r0
     return episode.Level(observe=observe, act=act), (deck_point, init)
 
 
-def _rollout_env_one(plant: Plant, K: dict[str, jax.Array], scenario: Scenario, controller: str,
-                     environment: Environment, sim: Sim, augment: Augment,
-                     observer: ObserverGains) -> tuple[EnvTrajectory | None, EnvMetrics]:
+class Setup(NamedTuple):
+    """An environment episode's parts, cast to the simulation dtype (`setup`)."""
+
+    plant: Plant
+    scenario: Scenario
+    env: Environment
+    path: Any  # `rollout.hinge_path`
+    x0: Any  # hinge state at rest on the deck
+    dt: jax.Array
+    level: episode.Level
+    deck_point: Any  # t -> the deck point's motion, or None
+    init: Any  # x0 -> the level's start state
+
+
+def setup(plant: Plant, K: dict[str, jax.Array], scenario: Scenario, controller: str, environment: Environment,
+          sim: Sim, augment: Augment, observer: ObserverGains) -> Setup:
+    """The hinge level in an environment as `rollout_env` flies it: inputs cast to `sim.dtype`, the
+    hover start (moving with the deck), the path and `environment_level` (also `envelope.levels`)."""
     dtype = jnp.dtype(sim.dtype)
     cast = lambda t: jax.tree.map(  # noqa: E731
         lambda a: jnp.asarray(a, dtype) if jnp.issubdtype(jnp.asarray(a).dtype, jnp.floating) else a, t)
@@ -293,6 +308,14 @@ def _rollout_env_one(plant: Plant, K: dict[str, jax.Array], scenario: Scenario, 
     level, (deck_point, init) = environment_level(plant, K, controller, path.starts[0], dt, env, augment, obs, x0.p)
     if deck_point is not None:
         x0 = x0._replace(v=x0.v + deck_point(jnp.zeros((), dtype)).d_dot)  # at rest on the deck
+    return Setup(plant, scenario, env, path, x0, dt, level, deck_point, init)
+
+
+def _rollout_env_one(plant: Plant, K: dict[str, jax.Array], scenario: Scenario, controller: str,
+                     environment: Environment, sim: Sim, augment: Augment,
+                     observer: ObserverGains) -> tuple[EnvTrajectory | None, EnvMetrics]:
+    plant, scenario, _, path, x0, _, level, _, init = setup(plant, K, scenario, controller, environment, sim,
+                                                             augment, observer)
 
     def record(s: EnvLoop, p: episode.Progress, tick: episode.Tick) -> EnvTrajectory:
         x = s.loop.x
@@ -337,5 +360,5 @@ def rollout_env(plant: Plant, K: dict[str, jax.Array], scenario: Scenario, contr
 
 rollout_env_jit = _rollout_env_jit
 
-__all__ = ["AUGMENTS", "Augment", "EnvLoop", "EnvMetrics", "EnvTrajectory", "ObserverGains", "environment_level",
-           "rollout_env", "rollout_env_jit"]
+__all__ = ["AUGMENTS", "Augment", "EnvLoop", "EnvMetrics", "EnvTrajectory", "ObserverGains", "Setup",
+           "environment_level", "rollout_env", "rollout_env_jit", "setup"]
