@@ -47,7 +47,7 @@ from uavland_jax.sweep.sampling import unit_table
 from uavland_jax.tuning.objective import Problem, evaluate, sample_plants
 from uavland_jax.tuning.parametrize import Parametrization
 from uavland_jax.tuning.screen import best_indices, screen_points
-from uavland_jax.tuning.study import _tuner, data_args, poles_json, start_points
+from uavland_jax.tuning.study import _tuner, data_args, in_chunks, poles_json, start_points
 from uavland_jax.tuning.tuner import TunerSettings
 
 GRID_SPECS = (Values, Linspace, Logspace)
@@ -148,19 +148,7 @@ def grid_values(problem: Problem, data: tuple, data_axes: tuple, theta: dict, ch
                 timings: list[float] | None = None) -> np.ndarray:
     """(G, N) objective of the N theta (shared by all points) at every point, in chunks of `chunk`
     theta (padded to one shape, as `study.value_batch`)."""
-    fn = _grid_values_fn(problem, data_axes)
-    n = next(iter(theta.values())).shape[0]
-    out = []
-    for i in range(0, n, chunk):
-        t0 = time.perf_counter()
-        part = {ax: a[i:i + chunk] for ax, a in theta.items()}
-        size = next(iter(part.values())).shape[0]
-        if size < chunk:
-            part = {ax: jnp.concatenate([a, jnp.repeat(a[-1:], chunk - size, 0)]) for ax, a in part.items()}
-        out.append(np.asarray(fn(part, *data))[:, :size])
-        if timings is not None:
-            timings.append(time.perf_counter() - t0)
-    return np.concatenate(out, axis=1)
+    return in_chunks(_grid_values_fn(problem, data_axes), theta, data, chunk, timings, axis=1)
 
 
 def tune_grid(problem: Problem, design_plants: Plant, flown: Plant, scenario: Scenario, settings: TunerSettings,

@@ -216,19 +216,26 @@ def value_batch(problem: Problem, design_plant: Plant, flown: Plant, scenario: S
     `timings`, if given, receives each chunk's wall time [s] (the first one compiles); `env`, `seeds`
     as `tune`."""
     data = data_args(design_plant, flown, scenario, env, seeds)
-    fn = _values_fn(problem, len(data))
+    return in_chunks(_values_fn(problem, len(data)), theta, data, chunk, timings)
+
+
+def in_chunks(fn: Any, theta: dict, data: tuple, chunk: int, timings: list[float] | None = None,
+              axis: int = 0) -> np.ndarray:
+    """`fn(part, *data)` on chunks of `chunk` theta (leading axis N), the last padded with copies of
+    its final theta so that every chunk has one shape (one compilation); the outputs, whose theta
+    axis is `axis`, cut back and concatenated along it. `timings` receives each chunk's wall time."""
     n = next(iter(theta.values())).shape[0]
     out = []
     for i in range(0, n, chunk):
         t0 = time.perf_counter()
         part = {ax: a[i:i + chunk] for ax, a in theta.items()}
         size = next(iter(part.values())).shape[0]
-        if size < chunk:  # pad so that every chunk has one shape (one compilation)
+        if size < chunk:
             part = {ax: jnp.concatenate([a, jnp.repeat(a[-1:], chunk - size, 0)]) for ax, a in part.items()}
-        out.append(np.asarray(fn(part, *data))[:size])
+        out.append(np.take(np.asarray(fn(part, *data)), np.arange(size), axis=axis))
         if timings is not None:
             timings.append(time.perf_counter() - t0)
-    return np.concatenate(out)
+    return np.concatenate(out, axis=axis)
 
 
 class SearchResult(NamedTuple):
