@@ -28,6 +28,28 @@ def _np(tree: Any) -> Any:
     return jax.tree_util.tree_map(lambda x: np.asarray(x, np.float64), tree)
 
 
+RESET_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADCTRL,
+                  mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL)
+"""The warnings after which MuJoCo's C engine has reset the state (a non-finite or huge value)."""
+
+
+def reset_by_mujoco(d: mujoco.MjData) -> bool:
+    """Whether MuJoCo raised one of `RESET_WARNINGS` (the reference treats that as non-finite)."""
+    return any(d.warning[wn].number for wn in RESET_WARNINGS)
+
+
+def judge_c(d: mujoco.MjData, s: Sensed, r: np.ndarray, target: np.ndarray, t: float, e: Progress,
+            n_moves: int, tol: float, timeout: float, limits: Limits) -> Progress:
+    """One tick of the Section IV episode on MuJoCo C data (`episode.failure`, `episode.switch`):
+    the tracked point `r` against the active `target`, the UAV's tilt, finiteness of the state."""
+    finite = bool(np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel)))
+    tilt = float(np.arccos(np.clip(s.R_UAV[2, 2], -1.0, 1.0)))
+    err = float(np.sqrt(np.sum((r - target) ** 2)))
+    nonfinite, diverged = failure(tilt, err, finite, limits, xp=np)
+    return Progress(*(np.asarray(x).item() for x in switch(e, t, err, n_moves, tol, timeout, nonfinite, diverged,
+                                                             xp=np)))
+
+
 def sense_c(model: mujoco.MjModel, data: mujoco.MjData, i: arm_model.Ids) -> Sensed:
     """Measurements from MuJoCo C data after `mj_step1` (position and velocity stages)."""
     nv = model.nv
@@ -108,8 +130,6 @@ def rollout_c(plant: Plant, outer: OuterGains, t_end: float | None = None, *, ar
     limits = Limits()
     out = {k: [] for k in ("t", "qpos", "qvel", "ctrl", "r", "Phi", "idx", "status")}
     r_0 = None
-    bad = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADCTRL,
-           mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL)
     w = float(o.use_cm)
     for k in range(n):
         t = k * dt
@@ -118,12 +138,7 @@ def rollout_c(plant: Plant, outer: OuterGains, t_end: float | None = None, *, ar
         r = w * s.r_CM + (1 - w) * s.r_EE
         if r_0 is None:
             r_0 = r.copy()
-        finite = bool(np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel)))
-        tilt = float(np.arccos(np.clip(s.R_UAV[2, 2], -1.0, 1.0)))
-        err = float(np.sqrt(np.sum((r - (r_0 + mv[e.k])) ** 2)))
-        nonfinite, diverged = failure(tilt, err, finite, limits, xp=np)
-        e = Progress(*(np.asarray(x).item() for x in switch(e, t, err, len(mv), tol, timeout, nonfinite, diverged,
-                                                              xp=np)))
+        e = judge_c(d, s, r, r_0 + mv[e.k], t, e, len(mv), tol, timeout, limits)
         ctrl, c, xi, _ = control_law(p, a, o, s, c, r_0, r_0 + mv[e.k], dt, xp=np)
         for key, v in (("t", t), ("qpos", d.qpos.copy()), ("qvel", d.qvel.copy()), ("ctrl", ctrl), ("r", r),
                        ("Phi", xi[9:12].copy()), ("idx", e.k), ("status", e.status)):
@@ -134,7 +149,7 @@ def rollout_c(plant: Plant, outer: OuterGains, t_end: float | None = None, *, ar
         mujoco.mj_step2(m, d)
         for _ in range(n_sub - 1):
             mujoco.mj_step(m, d)
-        if any(d.warning[wn].number for wn in bad):  # MuJoCo reset the state: treat as non-finite
+        if reset_by_mujoco(d):  # MuJoCo reset the state: treat as non-finite
             out["status"][-1] = NONFINITE
             break
     return Trajectory(**{k: np.asarray(v) for k, v in out.items()})

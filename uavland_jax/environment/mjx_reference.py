@@ -17,11 +17,11 @@ import numpy as np
 
 from uavland_jax.arm import model as arm_model
 from uavland_jax.arm.control import ArmGains, CtrlState, OuterGains
-from uavland_jax.arm.reference import N, Trajectory, _np, sense_c
+from uavland_jax.arm.reference import N, Trajectory, _np, judge_c, reset_by_mujoco, sense_c
 from uavland_jax.arm.scenario import coerce, moves
 from uavland_jax.environment import mjx_level as ml
 from uavland_jax.environment.hinge_level import ObserverGains
-from uavland_jax.episode import DIVERGED, NONFINITE, Limits, Progress, failure, progress0, switch
+from uavland_jax.episode import DIVERGED, NONFINITE, Limits, progress0
 from uavland_jax.plant import Plant
 
 
@@ -107,8 +107,6 @@ def rollout_c_env(plant: Plant, outer: OuterGains, environment: Any, comp: Any, 
     r_0 = None
     history = []
     w_hat, d_hat = None, np.zeros(3)
-    bad = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADCTRL,
-           mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL)
     w = float(o.use_cm)
     for k in range(n):
         t = k * dt_sim
@@ -122,12 +120,7 @@ def rollout_c_env(plant: Plant, outer: OuterGains, environment: Any, comp: Any, 
         history.append(np.concatenate([y_true + sig.noise[k], deck_now]))
         seen = history[max(k - latency, 0)] if env.sensing is not None else np.concatenate([y_true, deck_now])
         y, deck_seen = seen[:12], seen[12:]
-        finite = bool(np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel)))
-        tilt = float(np.arccos(np.clip(s.R_UAV[2, 2], -1.0, 1.0)))
-        err = float(np.sqrt(np.sum((r - (r_0 + mv[e.k])) ** 2)))
-        nonfinite, diverged = failure(tilt, err, finite, limits, xp=np)
-        e = Progress(*(np.asarray(x).item() for x in switch(e, t, err, len(mv), tol, timeout, nonfinite, diverged,
-                                                              xp=np)))
+        e = judge_c(d, s, r, r_0 + mv[e.k], t, e, len(mv), tol, timeout, limits)
         base = bm = None
         nv = m.nv
         M = np.zeros((nv, nv))
@@ -180,7 +173,7 @@ def rollout_c_env(plant: Plant, outer: OuterGains, environment: Any, comp: Any, 
         if use_obs:
             w_hat, d_hat = (np.asarray(v) for v in obs_step(y, law.u[:3], law.u[3:] - cw.observer * d_hat, w_hat,
                                                             d_hat))
-        if any(d.warning[wn].number for wn in bad):
+        if reset_by_mujoco(d):
             out["status"][-1] = NONFINITE
             break
     return EnvTrajectory(**{k: np.asarray(v) for k, v in out.items()})
