@@ -39,7 +39,6 @@ Cost on the CPU (`uavland sweep sweeps/mjx_check.toml --dry-run`): 4.2 s for 9 r
 
 from __future__ import annotations
 
-import functools
 import math
 from typing import Any
 
@@ -59,11 +58,20 @@ DT_SIM = 1e-3  # s, simulation step and control period (the hinge level's 1 kHz)
 DTYPE = "float64"
 
 
-@functools.lru_cache(maxsize=8)
-def _program(n_ticks: int, dt_sim: float, dtype: str, batch: str):
-    # `arm.rollout`'s batch closed loop with per-design scenarios, metrics only
-    many = _compiled(dt_sim, dtype, n_ticks, 1, False, batch, per_design=True)
-    return jax.jit(lambda *args: many(*args)[0])
+class _Program:
+    """`arm.rollout`'s jitted batch closed loop with per-design scenarios, metrics only. The
+    compiled program is that of `arm.rollout` (kept by it, per simulation settings and shapes, as
+    `uavland paper --level mjx` uses it too), so the sweep holds no cache of its own: every case,
+    chunk and sweep of a process with the same horizon and chunk shape shares one compilation."""
+
+    def __init__(self, n_ticks: int, dt_sim: float, dtype: str, batch: str):
+        self.many = _compiled(dt_sim, dtype, n_ticks, 1, False, batch, per_design=True)
+
+    def __call__(self, *args: Any) -> Metrics:
+        return self.many(*args)[0]  # without a record (None)
+
+    def lower(self, *args: Any) -> jax.stages.Lowered:
+        return self.many.lower(*args)
 
 
 def program(n_ticks: int, dt_sim: float = DT_SIM, dtype: str = DTYPE, batch: str = "auto"):
@@ -81,7 +89,7 @@ def program(n_ticks: int, dt_sim: float = DT_SIM, dtype: str = DTYPE, batch: str
         batch = "vmap" if jax.default_backend() == "gpu" else "map"
     if batch not in ("vmap", "map"):
         raise ValueError(f"batch: expected 'auto', 'vmap' or 'map', found {batch!r}")
-    return _program(int(n_ticks), float(dt_sim), dtype, batch)
+    return _Program(int(n_ticks), float(dt_sim), dtype, batch)
 
 
 def n_ticks(space: Any) -> int:
