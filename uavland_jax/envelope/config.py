@@ -5,7 +5,7 @@
     controllers = ["model_free", "coupled", "decoupling"]
     models = { coupled = "exact" }       # design model per controller (default "paper")
     variants = ["as printed", "base+observer"]   # `hinge_level.Augment` names
-    level = "hinge"                      # the rollout level (`envelope.levels.ADAPTERS`)
+    level = "hinge"                      # the rollout level: "hinge" or "mjx" (`envelope.levels.ADAPTERS`)
     seeds = 32                           # Monte Carlo repetitions per cell (common random numbers)
     seed = 0                             # realisations seed, seed + 1, ..., the same in every cell and case
     t_max = 20.0                         # s, simulated horizon (default: the scenario's)
@@ -116,7 +116,7 @@ class EnvelopeConfig(_Model):
     controllers: list[Literal[CONTROLLERS]] = Field(default_factory=lambda: list(CONTROLLERS), min_length=1)
     models: dict[Literal[CONTROLLERS], Literal[MODELS]] = Field(default_factory=dict)
     variants: list[Literal[VARIANTS]] = Field(default_factory=lambda: ["as printed"], min_length=1)
-    level: Literal["hinge"] = "hinge"
+    level: Literal["hinge", "mjx"] = "hinge"
     seeds: Annotated[int, Strict(), Field(ge=1, le=1 << 24)] = 16
     seed: Annotated[int, Strict(), Field(ge=0, le=2**31 - 1)] = 0
     t_max: Positive | None = None

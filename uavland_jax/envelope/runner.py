@@ -47,7 +47,7 @@ from uavland_jax.controllers import design
 from uavland_jax.envelope import stats
 from uavland_jax.envelope.config import AXIS_UNITS, EnvelopeConfig, cell_environments
 from uavland_jax.envelope.criterion import LIMIT_FIELDS, METRICS, N_REASONS, REASON_NAMES, Criterion, Verdict
-from uavland_jax.envelope.levels import _rollout_judged
+from uavland_jax.envelope.levels import CHECKS, _rollout_judged, batch_mode, batched
 from uavland_jax.envelope.summary import cell_summary, pair_counts
 from uavland_jax.environment.hinge_level import Augment, ObserverGains
 from uavland_jax.plant import Plant
@@ -74,12 +74,14 @@ def quantile_name(q: float) -> str:
 
 def _program(plant: Plant, K: dict, scenario: Scenario, controller: str, criterion: Criterion, sim: Sim,
              augment: Augment, observer: ObserverGains, level: str, quantiles: tuple[float, ...], rows: bool):
+    mode = batch_mode(level)  # vmap, or lax.map for MJX off a GPU (`levels.batch_mode`)
+
     def cells_fn(env_cells, seeds):
         def cell(env):
-            return jax.vmap(lambda s: _rollout_judged(plant, K, scenario, controller, env.replace(seed=s), criterion,
-                                                      sim, augment, observer, level))(seeds)
+            return batched(lambda s: _rollout_judged(plant, K, scenario, controller, env.replace(seed=s), criterion,
+                                                     sim, augment, observer, level), mode)(seeds)
 
-        v = jax.vmap(cell)(env_cells)
+        v = batched(cell, mode)(env_cells)
         return cell_summary(v, criterion, quantiles), v.success, (v if rows else None)
 
     return jax.jit(cells_fn)
@@ -123,6 +125,7 @@ def run_envelope(cfg: EnvelopeConfig, out: str | Path, base_dir: str | Path = ".
     out.mkdir(parents=True, exist_ok=True)
     plant = Plant.ardrone() if plant is None else plant
     scenario = Scenario.default() if scenario is None else scenario
+    CHECKS.get(cfg.level, lambda sc: None)(scenario)
     sim = _resolve(Sim(t_final=cfg.t_max, record=False, dtype=cfg.dtype), scenario)
     criterion = cfg.criterion.build()
     observer = ObserverGains.default()
@@ -144,8 +147,8 @@ def run_envelope(cfg: EnvelopeConfig, out: str | Path, base_dir: str | Path = ".
     rows: dict[str, list] = {case: [] for case in cases}
     timings = {"compile_and_run_s": {}}
     log(f"envelope {cfg.name}: {n_cells} cells x {n_seeds} seeds x {len(cases)} cases = "
-        f"{n_cells * n_seeds * len(cases)} rollouts of {sim.t_final:g} s at {1 / sim.dt:g} Hz, "
-        f"{per_chunk} cells per call")
+        f"{n_cells * n_seeds * len(cases)} rollouts of {sim.t_final:g} s at {1 / sim.dt:g} Hz ({cfg.level} level, "
+        f"{batch_mode(cfg.level)}), {per_chunk} cells per call")
     for start in range(0, n_cells, per_chunk):
         stop = min(start + per_chunk, n_cells)
         idx = np.minimum(np.arange(start, start + per_chunk), n_cells - 1)  # the last chunk repeats its last cell

@@ -511,16 +511,26 @@ def system_env(dt_sim: float = 1e-3, dtype: str = "float64", moving_base: bool =
     return mj, mx, i, d0, np.array(data.site_xpos[i.ee_site])
 
 
-def simulate_env(mx: mjx.Model, d0: mjx.Data, i: arm_model.Ids, r_pivot: Any, plant: Plant, arm: ArmGains,
-                 outer: OuterGains, env: Environment, comp: Compensation, observer: ObserverGains | None, mv: Any,
-                 tol: Any, timeout: Any, *, n_ticks: int,
-                 record: bool = False) -> tuple[EnvMetrics, Record | None]:
-    """One configuration's closed loop in an environment (traceable; batch with vmap or lax.map).
+class Setup(NamedTuple):
+    """One configuration's episode parts at the MJX level (`setup_env`): the level, its start state,
+    the tracked point's route, the exogenous signals, the centre of rotation C (3,) and the base's
+    offset from it (3,) [m], and the configuration's MJX model."""
 
-    Args: as `arm.rollout.simulate` (upright start), plus env, comp and observer (None: no observer
-    state, `comp.observer` unused); r_pivot: (3,) the pivot at the home posture [m]. One
-    simulation step per control tick.
-    """
+    level: episode.Level
+    x0: EnvArmLoop
+    path: episode.Route
+    sig: Signals
+    C: Any
+    offset: Any
+    m: mjx.Model
+
+
+def setup_env(mx: mjx.Model, d0: mjx.Data, i: arm_model.Ids, r_pivot: Any, plant: Plant, arm: ArmGains,
+              outer: OuterGains, env: Environment, comp: Compensation, observer: ObserverGains | None, mv: Any, *,
+              n_ticks: int) -> Setup:
+    """The episode of `simulate_env` before it runs (traceable): the configuration's model (plant,
+    deck), the signals, the start state on the deck and the route from the tracked point's start.
+    Also the entry of the envelope's MJX adapter (`envelope.levels.prepare_mjx`)."""
     m = arm_model.with_plant(mx, plant, i)
     dtype = mx.body_mass.dtype
     dt = m.opt.timestep
@@ -546,6 +556,22 @@ def simulate_env(mx: mjx.Model, d0: mjx.Data, i: arm_model.Ids, r_pivot: Any, pl
     x0 = x0._replace(buf=buf0, w_hat=obs0.sensed[1].w_b)
     r_0 = obs0.r
     level = env_arm_level(m, i, plant, arm, outer, r_0, dt, env, comp, observer, sig, C, offset, r_pivot)
+    return Setup(level=level, x0=x0, path=arm_path(r_0, jnp.asarray(mv, dtype), jnp), sig=sig, C=C, offset=offset,
+                 m=m)
+
+
+def simulate_env(mx: mjx.Model, d0: mjx.Data, i: arm_model.Ids, r_pivot: Any, plant: Plant, arm: ArmGains,
+                 outer: OuterGains, env: Environment, comp: Compensation, observer: ObserverGains | None, mv: Any,
+                 tol: Any, timeout: Any, *, n_ticks: int,
+                 record: bool = False) -> tuple[EnvMetrics, Record | None]:
+    """One configuration's closed loop in an environment (traceable; batch with vmap or lax.map).
+
+    Args: as `arm.rollout.simulate` (upright start), plus env, comp and observer (None: no observer
+    state, `comp.observer` unused); r_pivot: (3,) the pivot at the home posture [m]. One
+    simulation step per control tick.
+    """
+    su = setup_env(mx, d0, i, r_pivot, plant, arm, outer, env, comp, observer, mv, n_ticks=n_ticks)
+    dt = su.m.opt.timestep
 
     def rec(x: EnvArmLoop, p: episode.Progress, tick: episode.Tick) -> Record:
         d, s = tick.obs.sensed
@@ -554,8 +580,8 @@ def simulate_env(mx: mjx.Model, d0: mjx.Data, i: arm_model.Ids, r_pivot: Any, pl
                       v_air=v_air, d_hat=d_hat, idx=p.k, status=p.status, r_cm=s.r_CM, r_ee=s.r_EE, w=s.w_b,
                       u=jnp.concatenate([tick.applied.a, tick.applied.dtau]), target=tick.target, deck=deck)
 
-    out, records = episode.run(level, x0, arm_path(r_0, jnp.asarray(mv, dtype), jnp), tol, timeout,
-                               n_steps=n_ticks, dt=dt, order="before", record=rec if record else None)
+    out, records = episode.run(su.level, su.x0, su.path, tol, timeout, n_steps=n_ticks, dt=dt, order="before",
+                               record=rec if record else None)
     tau_j = out.peaks["tau_j"]
     base = ArmMetrics(**out.metrics._asdict(), tau_peak=jnp.max(tau_j), tau_peak_j=tau_j)
     joint_status = jnp.any(out.peaks["joint_excess"] > 0).astype(jnp.int32)
@@ -655,7 +681,7 @@ def rollout_env_mjx(plant: Plant, outer: OuterGains, environment: Environment | 
     return jax.tree_util.tree_map(unflat, metrics), rec
 
 
-__all__ = ["BaseMotion", "BaseSensed", "Compensation", "EnvArmLoop", "EnvMetrics", "LawOut", "Record", "Signals",
-           "base_motion", "base_origin", "coincident_acceleration", "control_law_env", "drag_load", "env_arm_level",
-           "observer_step", "outer_measurement", "prepare_env", "rollout_env_mjx", "signals", "simulate_env",
-           "system_env"]
+__all__ = ["BaseMotion", "BaseSensed", "Compensation", "EnvArmLoop", "EnvMetrics", "LawOut", "Record", "Setup",
+           "Signals", "base_motion", "base_origin", "coincident_acceleration", "control_law_env", "drag_load",
+           "env_arm_level", "observer_step", "outer_measurement", "prepare_env", "rollout_env_mjx", "setup_env",
+           "signals", "simulate_env", "system_env"]
