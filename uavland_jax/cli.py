@@ -79,7 +79,8 @@ def out_path(out: str | None, option: str = "--out") -> str | None:
 OWN_FILES = {
     "report": ("index.html", "*.png"),
     "paper": ("comparison.md", "comparison.parquet", "timeseries.parquet", "fig_*.png"),
-    "envelope": ("manifest.json", "cells.parquet", "compare.parquet", "rows.parquet", "worst.parquet"),
+    "envelope": ("manifest.json", "cells.parquet", "compare.parquet", "rows.parquet", "worst.parquet",
+                 "animation*.gif", "animation*.mp4"),
 }
 
 
@@ -470,6 +471,35 @@ def envelope(
 
         page = write_envelope_report(out, report or os.path.join(out, "report"), log=typer.echo)
         typer.echo(f"wrote {page}")
+
+
+@app.command("envelope-animate")
+@guarded
+def envelope_animate(
+    results: str = typer.Argument(..., help="an envelope results folder (uavland envelope --out)"),
+    out: str = typer.Option(None, "--out", help="the animation, .gif or .mp4 (default RESULTS/animation.gif)"),
+    case: str = typer.Option(None, "--case", help='"controller/variant" (default: report.worst[0], else the '
+                                                  'case with the lowest success)'),
+    cell: int = typer.Option(None, "--cell", help="cell index (default: the case's worst cell)"),
+    seed: int = typer.Option(None, "--seed", help="seed (default: the first to fail by the cell's dominant reason)"),
+    metric: str = typer.Option(None, "--metric", help="pick the seed with the largest value of this metric "
+                                                      "(a Verdict field; needs output.rows)"),
+    fps: float = typer.Option(20.0, "--fps", min=1.0),
+    max_frames: int = typer.Option(200, "--max-frames", min=1),
+    base_dir: str = typer.Option(".", "--base-dir", help="where the study's config was (recorded deck files)"),
+) -> None:
+    """The rollout behind a cell, re-flown at the MJX level and rendered with MuJoCo
+    (`uavland_jax.envelope.animate`)."""
+    from uavland_jax.envelope.animate import animate
+
+    try:
+        info = animate(results, out, case=case, cell=cell, seed=seed, metric=metric, fps=fps, max_frames=max_frames,
+                       base_dir=base_dir)
+    except (ValueError, RuntimeError) as err:
+        raise _fail(str(err)) from None
+    typer.echo(f"{info['case']}, cell {info['cell']}, seed {info['seed']} ({info['why']}), {info['level']}-level "
+               f"study flown at the MJX level: {info['status']} at {info['t_end']:.2f} s, {info['frames']} frames")
+    typer.echo(f"wrote {info['path']}")
 
 
 def main() -> None:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import html
 import json
+import shutil
 from collections.abc import Callable
 from pathlib import Path
 
@@ -169,8 +170,20 @@ def write_envelope_report(path: str | Path, out: str | Path, dpi: int = PNG_DPI,
         drawn.append(fname)
         parts.append(f"<figure><img src='{fname}' alt='{html.escape(fname)}'><figcaption>{html.escape(caption)}"
                      f"</figcaption></figure>")
-    parts.append("<p class='note'>Not drawn: a MuJoCo-rendered animation of the worst rollout (the hinge level has "
-                 "no arm model to render).</p>")
+    animations = sorted(Path(path).glob("animation*.gif"))
+    if animations:
+        parts.append("<h2>Animations</h2>")
+    for gif in animations:
+        shutil.copyfile(gif, out / gif.name)
+        note = ("the same rollout" if manifest["level"] == "mjx" else
+                "the MJX re-flight of this hinge-level rollout: the same deck motion, wind and noise, flown by the "
+                "arm and the UAV of the MJX level")
+        parts.append(f"<figure><img src='{gif.name}' alt='{html.escape(gif.name)}'><figcaption>"
+                     f"{html.escape(gif.name)}: rendered with MuJoCo by <code>uavland envelope-animate</code> "
+                     f"({html.escape(note)}; docs/envelope.md).</figcaption></figure>")
+    if not animations:
+        parts.append("<p class='note'>No animation in the results folder: <code>uavland envelope-animate "
+                     f"{html.escape(str(path))}</code> renders the worst rollout of a cell with MuJoCo.</p>")
     parts.append("</body></html>")
     thumb = "boundaries.png" if "boundaries.png" in drawn else (drawn[0] if drawn else "")
     metas = {DESCRIPTION_META: manifest.get("description", ""), FINDING_META: line, THUMBNAIL_META: thumb}
