@@ -21,7 +21,7 @@ Written into `out`:
 | compare.parquet  | (case != reference) x cell            | axes, a, b, c, d, p_case, p_ref, diff, diff_lo, diff_hi |
 | rows.parquet     | case x cell x seed (`output.rows`)    | every `Verdict` field                         |
 | worst.parquet    | worst seed of the worst cell per case | time series (`environment.paper.env_series_frame`) |
-|                  | of `report.worst`                     |                                               |
+|                  | of `report.worst`                     | at the study's level                          |
 """
 
 from __future__ import annotations
@@ -262,7 +262,7 @@ def _rows_frame(rows: dict[str, list], axis_names: list[str], axis_values: np.nd
 def _worst_series(cfg: EnvelopeConfig, cells: pd.DataFrame, designs: dict, plant: Plant, scenario: Scenario,
                   sim: Sim, env_cells: Any, observer: ObserverGains, log: Callable[[str], None]) -> pd.DataFrame | None:
     """Re-fly, per case of `report.worst`, the worst seed of its worst cell (lowest p, then most failures
-    of the dominant reason) with the time series recorded."""
+    of the dominant reason) with the time series recorded, at the study's level (MJX: every 10th tick)."""
     from uavland_jax.environment.hinge_level import rollout_env
     from uavland_jax.environment.paper import env_series_frame
 
@@ -275,15 +275,41 @@ def _worst_series(cfg: EnvelopeConfig, cells: pd.DataFrame, designs: dict, plant
         c, variant = case.split("/", 1)
         env = jax.tree.map(lambda a, i=cell: a[i], env_cells).replace(seed=jnp.asarray(seed, jnp.int32))
         t = time.perf_counter()
-        traj, _ = rollout_env(plant, designs[c].K, scenario, c, env, dataclasses.replace(sim, record=True),
-                              augment_of(variant), observer)
-        f = env_series_frame(c, variant, traj)
+        if cfg.level == "mjx":
+            f = _mjx_series(plant, designs[c].K, scenario, c, variant, env, sim, observer)
+        else:
+            traj, _ = rollout_env(plant, designs[c].K, scenario, c, env, dataclasses.replace(sim, record=True),
+                                  augment_of(variant), observer)
+            f = env_series_frame(c, variant, traj)
         f.insert(0, "case", case)
         f.insert(1, "cell", cell)
         f.insert(2, "seed", seed)
         frames.append(f)
         log(f"  worst seed {seed} of cell {cell} ({case}) re-flown in {time.perf_counter() - t:.1f} s")
     return pd.concat(frames, ignore_index=True) if frames else None
+
+
+def _mjx_series(plant: Plant, K: dict, scenario: Scenario, controller: str, variant: str, env: Any, sim: Sim,
+                observer: ObserverGains, every: int = 10) -> pd.DataFrame:
+    """One MJX-level rollout re-flown with recording, every `every`-th tick, in the columns of
+    `environment.paper.env_series_frame` (the joint torques as `tau_1..7`)."""
+    from uavland_jax.arm.control import from_K
+    from uavland_jax.environment.mjx_level import Compensation, rollout_env_mjx
+    from uavland_jax.results import series_frame
+
+    _, rec = rollout_env_mjx(plant, from_K(controller, K), env, Compensation.of(augment_of(variant)),
+                             scenario=scenario, observer=observer, dt_sim=sim.dt, t_max=sim.t_final, batch="map",
+                             dtype=jnp.dtype(sim.dtype), record=True)
+    r = {f: np.asarray(getattr(rec, f))[::every] for f in rec._fields}
+    frame = series_frame(controller, dict(t=r["t"], r_cm=r["r_cm"], r_ee=r["r_ee"], euler=r["Phi"], w=r["w"],
+                                          a_EE=r["u"][:, :3], d_tau_att=r["u"][:, 3:], setpoint=r["target"],
+                                          segment=r["idx"], tau=r["ctrl"][:, :7]))
+    frame.insert(1, "variant", variant)
+    for key, values in (("deck", r["deck"]), ("v_air", r["v_air"]), ("tau_att", r["ctrl"][:, 8:11]),
+                        ("d_hat", r["d_hat"])):
+        for i, axis in enumerate("xyz"):
+            frame[f"{key}_{axis}"] = values[:, i]
+    return frame
 
 
 def load_envelope(path: str | Path) -> tuple[dict[str, Any], pd.DataFrame, pd.DataFrame, pd.DataFrame | None,
