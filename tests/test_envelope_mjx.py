@@ -198,7 +198,7 @@ def test_the_same_seed_gives_the_same_disturbance_at_both_levels(signals, cell_e
     n = 200
     env = _env(cell_envs, 1, SEEDS[0])
     traj, _ = rollout_env(PLANT, ul.design(PLANT, "decoupling").K, SCENARIO, "decoupling", env,
-                          Sim(t_final=n * DT, record=True))
+                          Sim(t_final=n * DT, record=True, record_every=1))
     mine, other = signals[1, SEEDS[0]], signals[1, SEEDS[1]]
     np.testing.assert_allclose(np.asarray(traj.deck), mine.d_mid[:n], rtol=0, atol=1e-12)
     np.testing.assert_allclose(np.asarray(traj.v_air), mine.v_air[:n], rtol=0, atol=1e-12)

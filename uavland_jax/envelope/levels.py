@@ -64,9 +64,9 @@ class Signals(NamedTuple):
 
 
 class Prepared(NamedTuple):
-    """A level ready for `episode.run` (module docstring): `signals(x, seen, x1, t, applied) ->
-    Signals` for the step from x to x1, where `seen` is the observation the episode checks at t [s]
-    (of x1 at the step's end for order "after", of x at its start for "before")."""
+    """A level ready for `episode.run` (module docstring): `signals(x, x1, t, applied) -> Signals`
+    for the step from x to x1, t [s] the time of the state the episode checks (x1 at the step's end
+    for order "after", x at its start for "before")."""
 
     level: episode.Level
     x0: Any
@@ -89,7 +89,7 @@ def prepare_hinge(plant: Plant, K: dict[str, jax.Array], scenario: Scenario, con
     dtype = jnp.dtype(sim.dtype)
     torque_max = env.limits.torque_max if env.limits is not None else jnp.asarray(ARDRONE_TORQUE_MAX, dtype)
 
-    def signals(s: Any, seen: episode.Observation, s1: Any, t1: Any, ap: episode.Applied) -> Signals:
+    def signals(s: Any, s1: Any, t1: Any, ap: episode.Applied) -> Signals:
         x, x1 = s.loop.x, s1.loop.x
         demand = hinge.attitude_torque(plant, hinge.euler_zyx(x.q), x.w) + ap.dtau
         v_deck = deck_point(t1).d_dot if deck_point is not None else jnp.zeros(3, dtype)
@@ -125,12 +125,12 @@ def prepare_mjx(plant: Plant, K: dict[str, jax.Array], scenario: Scenario, contr
     torque_max = env.limits.torque_max if env.limits is not None else jnp.asarray(ARDRONE_TORQUE_MAX, dtype)
     deck_at = deck_mod.prepare(env.deck, env.keys()["sea"], env.ramp) if env.deck is not None else None
 
-    def signals(x: Any, seen: episode.Observation, x1: Any, t: Any, ap: episode.Applied) -> Signals:
-        _, s = seen.sensed
-        demand = ap.aux[1][N_ARM + 1:]  # the attitude torques' demand, before the limits
+    def signals(x: Any, x1: Any, t: Any, ap: episode.Applied) -> Signals:
+        aux, v_cm = ap.aux  # (the level's aux, the CM velocity of the state the step starts from)
+        demand = aux[1][N_ARM + 1:]  # the attitude torques' demand, before the limits
         v_deck = deck_mod.point_motion(deck_at(t), env.deck.lever).d_dot if deck_at is not None else \
             jnp.zeros(3, dtype)
-        return Signals(demand, torque_max, s.v_CM - v_deck)
+        return Signals(demand, torque_max, v_cm - v_deck)
 
     def observe(x: Any) -> episode.Observation:
         with jax.default_matmul_precision("highest"):
@@ -138,7 +138,8 @@ def prepare_mjx(plant: Plant, K: dict[str, jax.Array], scenario: Scenario, contr
 
     def act(x: Any, o: episode.Observation, target: Any, inputs: Any) -> tuple[Any, episode.Applied]:
         with jax.default_matmul_precision("highest"):
-            return su.level.act(x, o, target, inputs)
+            x1, ap = su.level.act(x, o, target, inputs)
+        return x1, ap._replace(aux=(ap.aux, o.sensed[1].v_CM))  # the checked state's (order "before")
 
     dt = jnp.asarray(sim.dt, dtype)
     return Prepared(level=episode.Level(observe=observe, act=act), x0=su.x0, path=su.path, signals=signals,
@@ -164,7 +165,7 @@ BATCH: dict[str, str] = {"hinge": "vmap", "mjx": "auto"}
 
 def batch_mode(level: str, backend: str | None = None) -> str:
     """"vmap" or "map": how `level` batches rollouts on `backend` (default: JAX's default backend)."""
-    mode = BATCH[level]
+    mode = BATCH.get(level, "vmap")  # an adapter registered without an entry is vmapped
     if mode == "auto":
         mode = "vmap" if (backend or jax.default_backend()) == "gpu" else "map"
     return mode
@@ -206,7 +207,7 @@ def wrap(p: Prepared, criterion: Criterion) -> tuple[episode.Level, Any, float]:
             t_seen, seen = (s.tick + 1).astype(dtype) * dt, p.level.observe(x1)
         else:  # the state the step starts from, at its start
             t_seen, seen = s.tick.astype(dtype) * dt, obs
-        sig = p.signals(s.inner, seen, x1, t_seen, ap)
+        sig = p.signals(s.inner, x1, t_seen, ap)
         count = s.sat_count + (jnp.abs(sig.torque_demand) > sig.torque_max).astype(dtype)
         k = jnp.argmin(jnp.sum((p.path.targets - target) ** 2, axis=-1))
         dev = episode.segment_distance(seen.r, p.path.starts[k], target)
