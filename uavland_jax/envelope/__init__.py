@@ -9,10 +9,19 @@ from uavland_jax.envelope.criterion import (
     Verdict,
     judge,
 )
-from uavland_jax.envelope.levels import ADAPTERS, Prepared, Signals, evaluate_seeds, prepare_hinge, rollout_judged
+from uavland_jax.envelope.levels import (
+    ADAPTERS,
+    Prepared,
+    Signals,
+    batch_mode,
+    evaluate_seeds,
+    prepare_hinge,
+    prepare_mjx,
+    rollout_judged,
+)
 
 __all__ = ["ADAPTERS", "LIMIT_FIELDS", "METRICS", "REASON_NAMES", "Criterion", "Prepared", "Reason", "Signals",
-           "Verdict", "evaluate_seeds", "judge", "prepare_hinge", "rollout_judged"]
+           "Verdict", "batch_mode", "evaluate_seeds", "judge", "prepare_hinge", "prepare_mjx", "rollout_judged"]
 
 from uavland_jax.envelope.config import AXES, EnvelopeConfig, cell_environments, load_config, parse  # noqa: E402
 from uavland_jax.envelope.runner import load_envelope, run_envelope  # noqa: E402
