@@ -99,8 +99,8 @@ def frames(model: Any, qpos: np.ndarray, width: int = 480, height: int = 360, fo
     """RGB frames (T, height, width, 3) uint8 of `model` (a MuJoCo C model) at each qpos (T, nq).
 
     Args:
-      follow: the camera's look-at point follows the arm's base (a ship's deck moves by metres;
-        the arm's motion relative to it is centimetres), else it stays at the home view's.
+      follow: the camera's look-at point follows the arm's base and the UAV (a ship's deck moves
+        by metres; the arm's motion relative to it is centimetres), else it stays at the home view's.
       deck_plate: on a moving-base model, draw a plate under the arm's base in the deck body's
         attitude (a scene geom), so that the deck's roll and pitch are visible.
     """
@@ -121,7 +121,8 @@ def frames(model: Any, qpos: np.ndarray, width: int = 480, height: int = 360, fo
             d.qpos[:] = q
             mujoco.mj_forward(model, d)
             base = np.array(d.xpos[i.base_body]) if i.base_body >= 0 else np.asarray(arm_model.BASE_POS, float)
-            look = base + [0.3, 0.0, 0.35] if follow else [0.3, 0.0, 0.45]
+            # between the arm's base and the UAV, a little above: both in view
+            look = 0.5 * (base + d.xpos[i.uav_body]) + [0.0, 0.0, 0.1] if follow else [0.3, 0.0, 0.45]
             renderer.update_scene(d, _camera(look, distance, azimuth, elevation))
             if deck_plate and i.moving_base:
                 scn = renderer.scene

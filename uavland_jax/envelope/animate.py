@@ -81,6 +81,15 @@ def _code(name: str) -> int:
     return {v: k for k, v in REASON_NAMES.items()}[name]
 
 
+def config_of(manifest: dict[str, Any]) -> dict[str, Any]:
+    """The study's config as `envelope.config.parse` reads it, from the manifest's dump (which adds
+    each axis spec's `kind` and its unset keys)."""
+    data = dict(manifest["config"])
+    data["axes"] = {k: {f: v for f, v in spec.items() if f != "kind" and v is not None}
+                    for k, spec in data.get("axes", {}).items()}
+    return data
+
+
 class Reflight(NamedTuple):
     """One rollout flown again: qpos (n, nq) and t (n,) [s] per tick, the episode's status name and
     end t_end [s], the MuJoCo C model to render it with, and the engine that flew it."""
@@ -121,7 +130,7 @@ def refly(manifest: dict[str, Any], case: str, cell: int, seed: int, base_dir: s
         engine = "mjx" if jax.default_backend() == "gpu" else "c"
     if engine not in ("mjx", "c"):
         raise ValueError(f"engine: expected 'auto', 'mjx' or 'c', found {engine!r}")
-    cfg = parse(manifest["config"], "the study's manifest")
+    cfg = parse(config_of(manifest), "the study's manifest")
     plant = Plant.ardrone() if plant is None else plant
     scenario = Scenario.default() if scenario is None else scenario
     dt, t_final = float(manifest["dt_s"]), float(manifest["t_final_s"])
@@ -139,8 +148,11 @@ def refly(manifest: dict[str, Any], case: str, cell: int, seed: int, base_dir: s
     else:
         from uavland_jax.environment.mjx_reference import rollout_c_env
 
+        n = int(round(t_final / dt))
+        with jax.enable_x64(True):  # the signals in one jitted call (eagerly they take longer than its compile)
+            sig = jax.jit(mjx_level.signals, static_argnums=(1, 2))(env, dt, n)
         tr = rollout_c_env(plant, outer, env, comp, t_final, scenario=scenario, observer=ObserverGains.default(),
-                           dt_sim=dt)
+                           dt_sim=dt, signals=sig)
         qpos, t = np.asarray(tr.qpos), np.asarray(tr.t)
         ended = np.flatnonzero(np.asarray(tr.status) != RUNNING)  # the episode's end: its first decided check
         status = int(tr.status[ended[0]]) if len(ended) else TIMEOUT
@@ -202,4 +214,4 @@ def _axis_value(cells: pd.DataFrame, choice: dict[str, Any], axis: str) -> float
     return float(r[axis].iloc[0])
 
 
-__all__ = ["Reflight", "animate", "pick", "refly"]
+__all__ = ["Reflight", "animate", "config_of", "pick", "refly"]
