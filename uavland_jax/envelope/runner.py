@@ -21,7 +21,7 @@ Written into `out`:
 | compare.parquet  | (case != reference) x cell            | axes, a, b, c, d, p_case, p_ref, diff, diff_lo, diff_hi |
 | rows.parquet     | case x cell x seed (`output.rows`)    | every `Verdict` field                         |
 | worst.parquet    | worst seed of the worst cell per case | time series (`environment.paper.env_series_frame`) |
-|                  | of `report.worst`                     |                                               |
+|                  | of `report.worst`                     | at the study's level                          |
 """
 
 from __future__ import annotations
@@ -47,7 +47,7 @@ from uavland_jax.controllers import design
 from uavland_jax.envelope import stats
 from uavland_jax.envelope.config import AXIS_UNITS, EnvelopeConfig, cell_environments
 from uavland_jax.envelope.criterion import LIMIT_FIELDS, METRICS, N_REASONS, REASON_NAMES, Criterion, Verdict
-from uavland_jax.envelope.levels import _rollout_judged
+from uavland_jax.envelope.levels import CHECKS, _rollout_judged, batch_mode, batched
 from uavland_jax.envelope.summary import cell_summary, pair_counts
 from uavland_jax.environment.hinge_level import Augment, ObserverGains
 from uavland_jax.plant import Plant
@@ -74,12 +74,14 @@ def quantile_name(q: float) -> str:
 
 def _program(plant: Plant, K: dict, scenario: Scenario, controller: str, criterion: Criterion, sim: Sim,
              augment: Augment, observer: ObserverGains, level: str, quantiles: tuple[float, ...], rows: bool):
+    mode = batch_mode(level)  # vmap, or lax.map for MJX off a GPU (`levels.batch_mode`)
+
     def cells_fn(env_cells, seeds):
         def cell(env):
-            return jax.vmap(lambda s: _rollout_judged(plant, K, scenario, controller, env.replace(seed=s), criterion,
-                                                      sim, augment, observer, level))(seeds)
+            return batched(lambda s: _rollout_judged(plant, K, scenario, controller, env.replace(seed=s), criterion,
+                                                     sim, augment, observer, level), mode)(seeds)
 
-        v = jax.vmap(cell)(env_cells)
+        v = batched(cell, mode)(env_cells)
         return cell_summary(v, criterion, quantiles), v.success, (v if rows else None)
 
     return jax.jit(cells_fn)
@@ -123,6 +125,7 @@ def run_envelope(cfg: EnvelopeConfig, out: str | Path, base_dir: str | Path = ".
     out.mkdir(parents=True, exist_ok=True)
     plant = Plant.ardrone() if plant is None else plant
     scenario = Scenario.default() if scenario is None else scenario
+    CHECKS.get(cfg.level, lambda sc: None)(scenario)
     sim = _resolve(Sim(t_final=cfg.t_max, record=False, dtype=cfg.dtype), scenario)
     criterion = cfg.criterion.build()
     observer = ObserverGains.default()
@@ -144,8 +147,8 @@ def run_envelope(cfg: EnvelopeConfig, out: str | Path, base_dir: str | Path = ".
     rows: dict[str, list] = {case: [] for case in cases}
     timings = {"compile_and_run_s": {}}
     log(f"envelope {cfg.name}: {n_cells} cells x {n_seeds} seeds x {len(cases)} cases = "
-        f"{n_cells * n_seeds * len(cases)} rollouts of {sim.t_final:g} s at {1 / sim.dt:g} Hz, "
-        f"{per_chunk} cells per call")
+        f"{n_cells * n_seeds * len(cases)} rollouts of {sim.t_final:g} s at {1 / sim.dt:g} Hz ({cfg.level} level, "
+        f"{batch_mode(cfg.level)}), {per_chunk} cells per call")
     for start in range(0, n_cells, per_chunk):
         stop = min(start + per_chunk, n_cells)
         idx = np.minimum(np.arange(start, start + per_chunk), n_cells - 1)  # the last chunk repeats its last cell
@@ -259,7 +262,7 @@ def _rows_frame(rows: dict[str, list], axis_names: list[str], axis_values: np.nd
 def _worst_series(cfg: EnvelopeConfig, cells: pd.DataFrame, designs: dict, plant: Plant, scenario: Scenario,
                   sim: Sim, env_cells: Any, observer: ObserverGains, log: Callable[[str], None]) -> pd.DataFrame | None:
     """Re-fly, per case of `report.worst`, the worst seed of its worst cell (lowest p, then most failures
-    of the dominant reason) with the time series recorded."""
+    of the dominant reason) with the time series recorded, at the study's level (MJX: every 10th tick)."""
     from uavland_jax.environment.hinge_level import rollout_env
     from uavland_jax.environment.paper import env_series_frame
 
@@ -272,15 +275,41 @@ def _worst_series(cfg: EnvelopeConfig, cells: pd.DataFrame, designs: dict, plant
         c, variant = case.split("/", 1)
         env = jax.tree.map(lambda a, i=cell: a[i], env_cells).replace(seed=jnp.asarray(seed, jnp.int32))
         t = time.perf_counter()
-        traj, _ = rollout_env(plant, designs[c].K, scenario, c, env, dataclasses.replace(sim, record=True),
-                              augment_of(variant), observer)
-        f = env_series_frame(c, variant, traj)
+        if cfg.level == "mjx":
+            f = _mjx_series(plant, designs[c].K, scenario, c, variant, env, sim, observer)
+        else:
+            traj, _ = rollout_env(plant, designs[c].K, scenario, c, env, dataclasses.replace(sim, record=True),
+                                  augment_of(variant), observer)
+            f = env_series_frame(c, variant, traj)
         f.insert(0, "case", case)
         f.insert(1, "cell", cell)
         f.insert(2, "seed", seed)
         frames.append(f)
         log(f"  worst seed {seed} of cell {cell} ({case}) re-flown in {time.perf_counter() - t:.1f} s")
     return pd.concat(frames, ignore_index=True) if frames else None
+
+
+def _mjx_series(plant: Plant, K: dict, scenario: Scenario, controller: str, variant: str, env: Any, sim: Sim,
+                observer: ObserverGains, every: int = 10) -> pd.DataFrame:
+    """One MJX-level rollout re-flown with recording, every `every`-th tick, in the columns of
+    `environment.paper.env_series_frame` (the joint torques as `tau_1..7`)."""
+    from uavland_jax.arm.control import from_K
+    from uavland_jax.environment.mjx_level import Compensation, rollout_env_mjx
+    from uavland_jax.results import series_frame
+
+    _, rec = rollout_env_mjx(plant, from_K(controller, K), env, Compensation.of(augment_of(variant)),
+                             scenario=scenario, observer=observer, dt_sim=sim.dt, t_max=sim.t_final, batch="map",
+                             dtype=jnp.dtype(sim.dtype), record=True)
+    r = {f: np.asarray(getattr(rec, f))[::every] for f in rec._fields}
+    frame = series_frame(controller, dict(t=r["t"], r_cm=r["r_cm"], r_ee=r["r_ee"], euler=r["Phi"], w=r["w"],
+                                          a_EE=r["u"][:, :3], d_tau_att=r["u"][:, 3:], setpoint=r["target"],
+                                          segment=r["idx"], tau=r["ctrl"][:, :7]))
+    frame.insert(1, "variant", variant)
+    for key, values in (("deck", r["deck"]), ("v_air", r["v_air"]), ("tau_att", r["ctrl"][:, 8:11]),
+                        ("d_hat", r["d_hat"])):
+        for i, axis in enumerate("xyz"):
+            frame[f"{key}_{axis}"] = values[:, i]
+    return frame
 
 
 def load_envelope(path: str | Path) -> tuple[dict[str, Any], pd.DataFrame, pd.DataFrame, pd.DataFrame | None,
