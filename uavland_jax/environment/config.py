@@ -251,8 +251,27 @@ def parse(data: dict[str, Any], source: str = "environment") -> EnvironmentConfi
         lines = []
         for e in err.errors():
             loc = ".".join(str(p) for p in e["loc"])
-            lines.append(f"{source}.{loc}: {e['msg']} (found {e.get('input')!r})")
+            if e["type"] == "extra_forbidden":
+                lines.append(f"{source}.{loc}: unknown key; expected one of {_keys(e['loc'][:-1])}")
+            else:
+                lines.append(f"{source}.{loc}: {e['msg']} (found {e.get('input')!r})")
         raise ValueError("invalid [environment] table:\n  " + "\n  ".join(lines)) from None
+
+
+def _keys(loc: tuple[Any, ...]) -> list[str]:
+    """The keys the table at `loc` of an `[environment]` table accepts (for the unknown-key message)."""
+    model: Any = EnvironmentConfig
+    for p in loc:
+        field = getattr(model, "model_fields", {}).get(p)
+        if field is None:
+            continue  # a list index (gusts[i]) keeps the model of its entries
+        args = [field.annotation, *getattr(field.annotation, "__args__", ())]
+        for a in args:
+            a = getattr(a, "__args__", (a,))[0] if getattr(a, "__origin__", None) is list else a
+            if isinstance(a, type) and issubclass(a, BaseModel):
+                model = a
+                break
+    return sorted(getattr(model, "model_fields", {}))
 
 
 def load_config(path: str | Path) -> EnvironmentConfig:

@@ -140,12 +140,17 @@ class Wind:
 
         The forms hold for 10 ft <= h <= 1000 ft; h is clipped to 10 ft below (module docstring).
         """
-        h = max(float(height) / FT, 10.0)
-        sigma_w = 0.1 * float(W20)
-        sigma_uv = sigma_w / (0.177 + 0.000823 * h) ** 0.4
-        L_u = h / (0.177 + 0.000823 * h) ** 1.2 * FT
-        # 1797 form: L_v = L_u / 2, L_w = h / 2
-        return np.array([sigma_uv, sigma_uv, sigma_w]), np.array([L_u, L_u / 2.0, h / 2.0 * FT])
+        return low_altitude(float(W20), float(height), np)
+
+
+def low_altitude(W20: Any, height: Any, xp: Any = jnp) -> tuple[Any, Any]:
+    """`Wind.low_altitude` on arrays (xp = jnp, traceable: W20 and height (...) give (..., 3))."""
+    h = xp.maximum(xp.asarray(height) / FT, 10.0)
+    sigma_w = 0.1 * xp.asarray(W20)
+    sigma_uv = sigma_w / (0.177 + 0.000823 * h) ** 0.4
+    L_u = h / (0.177 + 0.000823 * h) ** 1.2 * FT
+    # 1797 form: L_v = L_u / 2, L_w = h / 2
+    return xp.stack([sigma_uv, sigma_uv, sigma_w], axis=-1), xp.stack([L_u, L_u / 2.0, h / 2.0 * FT], axis=-1)
 
 
 # ----------------------------------------------------------------------------- Dryden filters
@@ -270,6 +275,6 @@ def air_load(drag: Drag, q: jax.Array, v_air: jax.Array, v_cm: jax.Array) -> tup
 
 __all__ = [
     "FT", "V_MIN", "Drag", "Wind", "air_load", "convection_speed", "discretize", "dryden_psd",
-    "dryden_state_space", "gust_velocity", "mean_velocity", "turbulence_filters", "turbulence_init",
+    "dryden_state_space", "gust_velocity", "low_altitude", "mean_velocity", "turbulence_filters", "turbulence_init",
     "turbulence_step", "turbulence_velocity",
 ]

@@ -39,6 +39,13 @@ Layout of a config (every table and key is optional except `name`)::
     [poles.decoupling]            # per controller and axis: numbers, expressions, pairs
     x = [{ w0 = "w", zeta = 0.36 }, -3, -4, -5, -5]
 
+    [environment]                 # optional: the rollout levels fly in this environment
+    file = "../environments/moderate.toml"   # an environment file, relative to this config
+    seeds = 8                     # Monte Carlo repetitions per design: environment seed + [0, seeds)
+    augment = "as printed"        # controller additions (`hinge_level.Augment` name)
+    wind = { speed = { linspace = [0.0, 10.0, 3] } }   # inline keys merged over the file's;
+                                  # a batchable number may be a grid or random spec (`ENV_AXES`)
+
     [[summary.maps]]              # optional: binned maps reduced on the device (sweep.summary)
     name = "region"
     axes = ["l", "factor"]        # 0-3 swept parameters or result columns; "status" by code
@@ -72,6 +79,8 @@ from pydantic import AllowInfNan, BaseModel, ConfigDict, Field, Strict, model_va
 
 from uavland_jax.controllers import CONTROLLERS
 from uavland_jax.controllers import PAPER_POLES as _PAPER_POLES
+from uavland_jax.environment import config as env_config
+from uavland_jax.environment.hinge_level import AUGMENTS, Augment
 from uavland_jax.errors import ConfigError
 from uavland_jax.expressions import FUNCTIONS, expr_names, parse_expr
 from uavland_jax.limits import check_axis_points
@@ -419,6 +428,178 @@ class Summary(_Model):
         return not self.maps and self.best is None
 
 
+# --- the environment ------------------------------------------------------------------------
+
+# Fields of `[environment]` (dotted paths, docs/environment.md) that may be sweep axes: each is an
+# array leaf of `Environment` (`uavland_jax.sweep.levels.environment` maps it there), so designs
+# with different values share one program. Everything else (the kind of deck, `n_waves`, `band`,
+# the number of gusts, lists such as `lever` or `gusts`) sets the program's structure and is fixed.
+SHIP_FIELDS = ("T_heave", "zeta_heave", "T_roll", "zeta_roll", "T_pitch", "zeta_pitch", "L", "B")
+ENV_AXES = (
+    "deck.ramp", "deck.sea.Hs", "deck.sea.Tp", "deck.sea.gamma", "deck.sea.heading_deg",
+    *(f"deck.ship.{f}" for f in SHIP_FIELDS), "deck.sine.w",
+    "wind.speed", "wind.direction_deg", "wind.turbulence.W20", "wind.turbulence.height", "wind.drag.rho",
+    "sensing.latency", "sensing.noise.position", "sensing.noise.velocity", "sensing.noise.angle_deg",
+    "sensing.noise.rate",
+)
+ENV_PREFIX = "env_"  # column of an environment axis: env_ + its path with "_" for "." (env_wind_speed)
+AUGMENT_NAMES = tuple(a.name for a in (*AUGMENTS, Augment(observer=True)))
+_ENV_HEAD = ("file", "base_dir", "seeds", "augment")
+
+
+def env_column(path: str) -> str:
+    """The parameter column of an environment axis: `wind.speed` -> `env_wind_speed`."""
+    return ENV_PREFIX + path.replace(".", "_")
+
+
+def _env_split(table: dict[str, Any], prefix: str = "") -> tuple[dict[str, Any], dict[str, Any]]:
+    """The table with every sweep spec (a table holding one of `SPEC_KINDS`) taken out, and those
+    specs by dotted path. Lists are not entered (their entries are not axes)."""
+    fixed, axes = {}, {}
+    for k, v in table.items():
+        path = f"{prefix}{k}"
+        if isinstance(v, dict) and any(kind in v for kind in SPEC_KINDS):
+            axes[path] = v
+        elif isinstance(v, dict):
+            fixed[k], sub = _env_split(v, f"{path}.")
+            axes.update(sub)
+        else:
+            fixed[k] = v
+    return fixed, axes
+
+
+def _env_set(table: dict[str, Any], path: str, value: Any) -> dict[str, Any]:
+    """A copy of the nested table with `path` (dotted) set to value."""
+    head, _, rest = path.partition(".")
+    out = dict(table)
+    out[head] = _env_set(dict(out.get(head) or {}), rest, value) if rest else value
+    return out
+
+
+def _env_merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """`over` merged into `base` table by table (a sweep spec replaces what it overrides)."""
+    out = dict(base)
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict) and not any(kind in v for kind in SPEC_KINDS):
+            out[k] = _env_merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+class EnvironmentTable(_Model):
+    """`[environment]` of a sweep: the environment the rollout levels fly in, its Monte Carlo seeds
+    and the controller additions (docs/sweeps.md, section "[environment]").
+
+    Read from `file` (relative to `base_dir`, the config's folder) merged with the inline keys into
+    `table`, the environment table of docs/environment.md; swept fields (`ENV_AXES`) are taken out
+    of it into `axes` (path -> spec), the rest is validated by `environment.config.parse`.
+    """
+
+    seeds: Annotated[int, Strict(), Field(ge=1, le=1 << 16)] = 1
+    augment: Literal[AUGMENT_NAMES] = "as printed"
+    base_dir: str = "."
+    table: dict[str, Any] = Field(default_factory=dict)
+    axes: dict[str, ParamSpec] = Field(default_factory=dict)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _split(cls, raw: Any) -> Any:
+        if not isinstance(raw, dict) or "table" in raw:
+            return raw
+        head = {k: raw[k] for k in _ENV_HEAD if k in raw}
+        inline = {k: v for k, v in raw.items() if k not in _ENV_HEAD}
+        base_dir = head.pop("base_dir", ".")
+        if not isinstance(base_dir, str):
+            raise ValueError(f"base_dir: expected a folder name, found {base_dir!r}")
+        table: dict[str, Any] = {}
+        file = head.pop("file", None)
+        if file is not None:
+            from pathlib import Path
+
+            from uavland_jax.tomlfile import read_toml
+
+            if not isinstance(file, str):
+                raise ValueError(f"file: expected the name of an environment TOML file, found {file!r}")
+            path = Path(file) if Path(file).is_absolute() else Path(base_dir) / file
+            if not path.exists():
+                raise ValueError(f"file: expected an existing environment file, found {str(path)!r}")
+            data = read_toml(path, "environment file")
+            if set(data) != {"environment"}:
+                raise ValueError(f"file {str(path)!r}: expected one top-level table [environment], "
+                                 f"found {sorted(data)}")
+            table = data["environment"]
+            base_dir = str(path.parent)  # a recorded deck is read relative to the environment file
+        fixed, axes = _env_split(_env_merge(table, inline))
+        return {**head, "base_dir": base_dir, "table": fixed, "axes": axes}
+
+    @model_validator(mode="after")
+    def _check(self) -> EnvironmentTable:
+        problems = []
+        for path, spec in self.axes.items():
+            key = f"environment.{path}"
+            if path not in ENV_AXES:
+                problems.append(f"{key}: expected a fixed value here; the fields that can be swept are "
+                                f"{list(ENV_AXES)}, found a {spec.kind} spec")
+            elif isinstance(spec, Expr):
+                problems.append(f"{key}: expected a grid (values, linspace, logspace) or a random range "
+                                f"(uniform, log_uniform), found an expression")
+            elif path == "sensing.latency" and not (isinstance(spec, Values | Linspace | Logspace)
+                                                     and all(float(v).is_integer() for v in spec.points())):
+                problems.append(f"{key}: expected a grid of whole control ticks, found {_spec_text(spec)}")
+        if problems:
+            raise ValueError("\n".join(problems))
+        # the table at each end of each axis (the other axes at their first values) must be valid
+        for path, spec in self.axes.items():
+            for value in spec_extremes(spec):
+                try:
+                    self.config({path: value})
+                except ValueError as err:
+                    detail = str(err).split("\n", 1)[-1].strip()
+                    problems.append(f"environment.{path} = {value:g} (an end of its axis): {detail}")
+                    break
+        if not problems:
+            try:
+                self.config()
+            except ValueError as err:
+                problems.append(str(err).split("\n", 1)[-1].strip())
+        if self.axes.keys() & {f"deck.ship.{f}" for f in SHIP_FIELDS} and "sea" not in (self.table.get("deck") or {}):
+            problems.append("environment.deck.ship: swept ship responses need a generated sea, expected "
+                            "[environment.deck] with sea = {...}")
+        if problems:
+            raise ValueError("\n".join(problems))
+        return self
+
+    def first(self) -> dict[str, float]:
+        """Every axis at its first value (grids) or its lower bound (random ranges)."""
+        return {p: float(s.points()[0] if hasattr(s, "points") else s.bounds[0]) for p, s in self.axes.items()}
+
+    def config(self, point: dict[str, float] | None = None) -> env_config.EnvironmentConfig:
+        """The environment config with the axes at `point` (path -> value; missing: `first()`)."""
+        values = {**self.first(), **(point or {})}
+        table = self.table
+        for path, v in values.items():
+            table = _env_set(table, path, int(round(v)) if path == "sensing.latency" else float(v))
+        return env_config.parse(table, source="environment")
+
+    def columns(self) -> dict[str, str]:
+        """Parameter column -> axis path."""
+        return {env_column(p): p for p in self.axes}
+
+    def raw(self) -> dict[str, Any]:
+        """The TOML form of this table (what `parse` reads back): seeds, augment, base_dir and the
+        environment table with the axes' specs in place (the file's content, not its name)."""
+        table = self.table
+        for path, spec in self.axes.items():
+            table = _env_set(table, path, _spec_data(spec.model_dump(mode="json")))
+        return {"seeds": self.seeds, "augment": self.augment, "base_dir": self.base_dir, **table}
+
+
+def _spec_text(spec: Any) -> str:
+    data = _spec_data(spec.model_dump(mode="json"))
+    return json.dumps(data) if isinstance(data, dict) else repr(data)
+
+
 class SweepConfig(_Model):
     """A validated sweep (see the module docstring for the TOML layout)."""
 
@@ -441,6 +622,7 @@ class SweepConfig(_Model):
         default_factory=dict
     )
     summary: Summary = Summary()
+    environment: EnvironmentTable | None = None
 
     @model_validator(mode="after")
     def _semantics(self) -> SweepConfig:
@@ -481,6 +663,7 @@ class SweepConfig(_Model):
                                     f"found {spec_extremes(spec)}")
             elif any(v <= 0 for v in spec_extremes(spec)):
                 problems.append(f"scenario.{name}: expected values > 0, found {spec_extremes(spec)}")
+        problems += self._check_environment()
         problems += self._check_sampling()
         problems += self._check_ranges()
         problems += self._check_poles()
@@ -489,6 +672,23 @@ class SweepConfig(_Model):
         if problems:
             raise ValueError("\n".join(problems))
         return self
+
+    def _check_environment(self) -> list[str]:
+        e = self.environment
+        if e is None:
+            return []
+        out = []
+        if "hinge" not in self.levels:
+            out.append(f"environment: used by the hinge level, expected levels with 'hinge', found {self.levels}")
+        if "mjx" in self.levels:
+            out.append("environment: the mjx level does not fly a sweep's [environment] (its environment "
+                       "episode is `uavland paper --environment FILE --level mjx`), expected levels without "
+                       f"'mjx', found {self.levels}")
+        taken = set(self.params) | set(self.scenario) | set(field_names())
+        for column, path in e.columns().items():
+            if column in taken:
+                out.append(f"environment.{path}: its column {column!r} is already a parameter name")
+        return out
 
     def _check_sampling(self) -> list[str]:
         out = []
@@ -599,6 +799,8 @@ class SweepConfig(_Model):
         specs.update(self.scenario)
         specs.update(self.plant)
         specs.update({f"{k}_eval": v for k, v in self.eval_plant.items()})
+        if self.environment is not None:
+            specs.update({env_column(p): v for p, v in self.environment.axes.items()})
         return specs
 
     def names(self) -> set[str]:
@@ -632,6 +834,11 @@ class SweepConfig(_Model):
         data = self.model_dump(mode="json")
         for table in ("plant", "params", "eval_plant", "scenario"):
             data[table] = {k: _spec_data(v) for k, v in data[table].items()}
+        # a config without an environment hashes as before `[environment]` existed
+        if self.environment is None:
+            del data["environment"]
+        else:
+            data["environment"] = self.environment.raw()
         # a config without a summary hashes as before `[summary]` and `run.rows` existed
         if self.summary.empty():
             del data["summary"]
@@ -646,9 +853,12 @@ class SweepConfig(_Model):
         """sha256 of the canonical config; a resumed sweep must have the same hash.
 
         `run` is included (`chunk_size` fixes which designs each chunk file holds), except the
-        host settings (`HOST_SETTINGS`: writer threads, host copy), which change no result.
+        host settings (`HOST_SETTINGS`: writer threads, host copy), which change no result. An
+        environment is hashed by its content (a file's table, not its name or folder).
         """
         data = self.canonical()
+        if "environment" in data:
+            data["environment"].pop("base_dir")
         for key in HOST_SETTINGS:
             data["run"].pop(key, None)
         text = json.dumps(data, sort_keys=True, separators=(",", ":"))
@@ -775,8 +985,8 @@ def format_errors(err: pydantic.ValidationError, source: str) -> str:
             msg += ", found nothing"
         elif e["type"] != "value_error":
             msg += f", found {e['input']!r}"
-        for line in msg.split("\n"):
-            lines.append(f"{key}: {line}" if key else line)
+        for line in msg.split("\n"):  # a line naming its own key (a nested table's check) as it is
+            lines.append(f"{key}: {line}" if key and not line.startswith(f"{key}.") else line)
     return f"invalid sweep config {source}:\n  " + "\n  ".join(lines)
 
 

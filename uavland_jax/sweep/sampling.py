@@ -141,6 +141,8 @@ class DesignSpace:
         if self.evaluated:
             cols += [f"{f}_eval" for f in field_names()]
         cols += [k for k in config.params] + [k for k in config.scenario]
+        if config.environment is not None:  # the swept environment fields (`levels.environment`)
+            cols += list(config.environment.columns())
         self.columns = cols
         varying = set(self.random) | set(self.derived) | {n for names, _ in self.grid for n in names}
         # columns with one value for every design (`[run] store_constants = false` stores them once)
@@ -292,6 +294,8 @@ class DesignSpace:
         for table in ("plant", "params", "scenario"):
             if column in getattr(c, table):
                 return f"{table}.{column}"
+        if c.environment is not None and column in c.environment.columns():
+            return f"environment.{c.environment.columns()[column]}"
         return column
 
 

@@ -45,6 +45,8 @@ def load_config(path: str | Path) -> SweepConfig:
     data = read_toml(path, "sweep config")
     if "controller" in data and "controllers" not in data:
         raise ConfigError(f"{path}: this is a tuning config (it has `controller`); run it with `uavland tune {path}`")
+    if isinstance(data.get("environment"), dict):  # `environment.file` is relative to the config
+        data["environment"] = {"base_dir": str(path.parent), **data["environment"]}
     return parse(data, str(path))
 
 
