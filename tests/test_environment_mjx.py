@@ -21,7 +21,7 @@ from uavland_jax.environment import deck as deck_mod
 from uavland_jax.environment import hinge_level as hl
 from uavland_jax.environment import mjx_level as ml
 from uavland_jax.environment import wind as wind_mod
-from uavland_jax.environment.limits import Limits
+from uavland_jax.environment.limits import LWR4_POSITION_MAX_DEG, Limits
 from uavland_jax.environment.mjx_reference import rollout_c_env
 from uavland_jax.environment.model import Environment
 from uavland_jax.environment.sensing import Sensing
@@ -278,3 +278,39 @@ def test_heave_at_both_levels(mjx_batch, hinge_heave):
     np.testing.assert_allclose(mjx_effect, hinge_effect, rtol=0, atol=0.1 * peak)
     np.testing.assert_allclose(hinge_heave["base"][0], hinge_heave["base"][1], rtol=0, atol=1e-10)
     assert np.max(np.abs(r_comp.r - r_rest.r)) < 0.05 * peak
+
+
+# ----------------------------------------------------------------------------- joint ranges at home
+
+
+def test_home_posture_against_the_lwr_joint_ranges():
+    """The home posture (`arm.model.Q_HOME`, zero = arm straight up, the LWR's own zero) has joint 2
+    at 130.6 deg, outside the LWR 4+'s +-120 deg, and every other joint inside its range; an
+    elbow-down posture with the flange up at this wrist position needs it (docs/environment.md,
+    "Actuator limits"). `joint_status` reports such a joint as outside from the start (2), not as
+    one that left its range (1), which is kept for a joint that started inside."""
+    q = np.degrees(arm_model.Q_HOME)
+    limit = np.asarray(LWR4_POSITION_MAX_DEG)
+    outside = np.abs(q) > limit
+    assert outside.tolist() == [False, True, False, False, False, False, False]
+    assert 10.0 < abs(q[1]) - limit[1] < 11.0
+    start = np.radians(np.maximum(np.abs(q) - limit, 0.0))
+    assert int(ml.joint_status(jnp.asarray(start), jnp.asarray(start))) == 2  # only the home posture's excess
+    left = start.copy()
+    left[3] = 0.1
+    assert int(ml.joint_status(jnp.asarray(start), jnp.asarray(left))) == 1  # joint 4 leaves as well
+    assert int(ml.joint_status(jnp.zeros(7), jnp.zeros(7))) == 0
+
+
+@pytest.mark.slow
+def test_joint_excess_at_the_start_is_the_home_postures(mjx_batch):
+    """`joint_excess_start` is the home posture's excursion beyond the ranges (every run starts
+    there; the tight member widens joint 2 to 140 deg: none at the start, so its status is "left")."""
+    metrics, _ = mjx_batch
+    mm = _member(metrics, NAMES.index("as_printed"))
+    lim = MEMBERS["as_printed"][0].limits
+    q0 = arm_model.Q_HOME
+    start = np.maximum(np.maximum(q0 - np.asarray(lim.joint_upper), np.asarray(lim.joint_lower) - q0), 0)
+    np.testing.assert_allclose(mm.joint_excess_start, start, rtol=0, atol=_QPOS_ATOL)
+    assert not start.any() and mm.joint_status == 1
+    assert not _member(metrics, NAMES.index("rest")).joint_excess_start.any()  # no limits: nothing is outside

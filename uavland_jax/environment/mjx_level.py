@@ -29,7 +29,10 @@ The full system of `uavland_jax.arm` (7-DoF arm under (21), ball-joint hinge, UA
   of sampled ticks each of the 11 actuators spent saturated and its peak demand beyond the limit.
   The joint position limits are not enforced (no joint-limit constraint: the LWR's controller
   would stop the robot); a run whose arm leaves the range gets `joint_status` 1 and
-  `joint_excess` (7) [rad], the largest excursion beyond each joint's range in the window.
+  `joint_excess` (7) [rad], the largest excursion beyond each joint's range in the window. The home
+  posture (`arm.model.Q_HOME`) has joint 2 at 131 deg, outside the LWR 4+'s +-120 deg: such a joint
+  is reported in `joint_excess_start` (7) [rad] and, if no other joint leaves its range, by
+  `joint_status` 2 ("outside from the start", `JOINT_STATUS`), not as having left it.
 - Sensing: as the hinge level, the outer loop sees the tracked point's position and velocity, the
   UAV's Euler angles and body rates of `latency` ticks ago with Gaussian noise (the same draws),
   and integrates what it sees; the arm's own joint sensing and the UAV's attitude PD (7) use the
@@ -368,7 +371,8 @@ class EnvMetrics(NamedTuple):
     excess_thrust: jax.Array  # N
     excess_torque: jax.Array  # (3,) N m
     joint_excess: jax.Array  # (7,) rad, largest excursion beyond each joint's position range
-    joint_status: jax.Array  # int32: 0 in the joint range throughout the window, 1 left it
+    joint_status: jax.Array  # int32 `JOINT_STATUS`: 0 in range, 1 a joint left its range, 2 outside from the start
+    joint_excess_start: jax.Array  # (7,) rad, excursion beyond each joint's range at t = 0 (the home posture)
     peak_excursion: jax.Array  # m, largest pivot distance from its deck point
     peak_wind_force: jax.Array  # N, largest drag force on the UAV
     base_follow: jax.Array  # m, largest distance of the base from its prescribed position (module docstring)
@@ -558,9 +562,28 @@ def simulate_env(mx: mjx.Model, d0: mjx.Data, i: arm_model.Ids, r_pivot: Any, pl
                                n_steps=n_ticks, dt=dt, order="before", record=rec if record else None)
     tau_j = out.peaks["tau_j"]
     base = ArmMetrics(**out.metrics._asdict(), tau_peak=jnp.max(tau_j), tau_peak_j=tau_j)
-    joint_status = jnp.any(out.peaks["joint_excess"] > 0).astype(jnp.int32)
-    return EnvMetrics(base=base, joint_status=joint_status, **{k: out.peaks[k] for k in _PEAKS},
+    start = jnp.zeros(N, dtype)
+    if env.limits is not None:
+        q0 = obs0.sensed[1].q
+        start = jnp.maximum(jnp.maximum(q0 - env.limits.joint_upper, env.limits.joint_lower - q0), 0.0)
+    status = joint_status(start, out.peaks["joint_excess"])
+    return EnvMetrics(base=base, joint_status=status, joint_excess_start=start, **{k: out.peaks[k] for k in _PEAKS},
                       **{k: out.means[k] for k in _MEANS}), records
+
+
+JOINT_STATUS = ("in range", "left the range", "outside from the start")
+"""`EnvMetrics.joint_status` codes: 0 every joint inside its range throughout the window; 1 a joint
+that started inside its range left it; 2 no joint left its range, but one was outside it from the
+start (the home posture, `arm.model.Q_HOME`: joint 2 at 131 deg against the LWR's +-120 deg)."""
+
+
+def joint_status(start: jax.Array, excess: jax.Array) -> jax.Array:
+    """`JOINT_STATUS` code from the excursions beyond the joint ranges at t = 0, `start` (..., 7),
+    and over the window, `excess` (..., 7) [rad]: a joint outside from the start does not count as
+    leaving its range."""
+    left = jnp.any((excess > 0) & (start <= 0), axis=-1)
+    outside = jnp.any(start > 0, axis=-1)
+    return jnp.where(left, 1, jnp.where(outside, 2, 0)).astype(jnp.int32)
 
 
 @functools.lru_cache(maxsize=8)
@@ -655,7 +678,8 @@ def rollout_env_mjx(plant: Plant, outer: OuterGains, environment: Environment | 
     return jax.tree_util.tree_map(unflat, metrics), rec
 
 
-__all__ = ["BaseMotion", "BaseSensed", "Compensation", "EnvArmLoop", "EnvMetrics", "LawOut", "Record", "Signals",
+__all__ = ["BaseMotion", "BaseSensed", "Compensation", "EnvArmLoop", "EnvMetrics", "JOINT_STATUS", "LawOut", "Record",
+           "Signals", "joint_status",
            "base_motion", "base_origin", "coincident_acceleration", "control_law_env", "drag_load", "env_arm_level",
            "observer_step", "outer_measurement", "prepare_env", "rollout_env_mjx", "signals", "simulate_env",
            "system_env"]

@@ -101,6 +101,7 @@ def mjx_metric_columns(m: Any, k: int) -> dict[str, float]:
         cols[f"sat_joint_{j + 1}"] = float(v("sat_joint")[j])
         cols[f"excess_joint_{j + 1}"] = float(v("excess_joint")[j])
         cols[f"joint_excess_{j + 1}"] = float(v("joint_excess")[j])
+        cols[f"joint_excess_start_{j + 1}"] = float(v("joint_excess_start")[j])
     return cols
 
 
@@ -182,11 +183,18 @@ def format_environment_table(table: pd.DataFrame) -> str:
 
 
 def _joint_range(r: dict[str, Any]) -> str:
-    """'in range', or the joints that left their range with the largest excursion [deg]."""
-    out = [(j, r[f"joint_excess_{j}"]) for j in range(1, 8) if r[f"joint_excess_{j}"] > 0]
-    if not out:
-        return "in range"
-    return "left: " + ", ".join(f"q{j} by {math.degrees(e):.1f} deg" for j, e in out)
+    """'in range', or the joints outside their range from the start (the home posture) and those
+    that left it, each with its largest excursion [deg]."""
+    joints = range(1, 8)
+    start = [j for j in joints if r.get(f"joint_excess_start_{j}", 0.0) > 0]
+    left = [j for j in joints if r[f"joint_excess_{j}"] > 0 and j not in start]
+    parts = []
+    if start:
+        parts.append("outside from the start: " + ", ".join(
+            f"q{j} by {math.degrees(r[f'joint_excess_{j}']):.1f} deg" for j in start))
+    if left:
+        parts.append("left: " + ", ".join(f"q{j} by {math.degrees(r[f'joint_excess_{j}']):.1f} deg" for j in left))
+    return "; ".join(parts) or "in range"
 
 
 def plot_environment(series: pd.DataFrame, axes: Any = None, t_max: float | None = None) -> Any:
