@@ -55,6 +55,9 @@ DESCRIPTIONS: dict[str, str] = {
     ".scenario": "Scenario parameters of the rollout levels.",
     ".poles": "Poles per controller and axis: [`[poles.CONTROLLER]`](#polescontroller).",
     ".summary": "Maps and best designs reduced on the device: [`[summary]`](#summary).",
+    ".environment": "The environment the rollout levels fly in, with Monte Carlo seeds and swept "
+                    "environment fields: [`[environment]`](#environment). Omitted: the laboratory "
+                    "(today's rows).",
     "sampling.n": "Number of random samples (needed when a parameter is random, 0 otherwise).",
     "sampling.method": "`uniform` (independent draws), `sobol` (scrambled Sobol' points, scipy) or `lhs` "
                        "(Latin hypercube) on the unit cube, mapped to each parameter's range.",
@@ -187,6 +190,22 @@ zeta = { values = [0.3, 0.5, 0.7] }
 x = [{ w0 = "w", zeta = "zeta" }, -3, -4, -5, -5]
 y = [{ re = -3.5, im = 9.0 }, -3, -4, -5, -5]
 psi = [-2, -3, "-w / 2"]
+""",
+    "environment": """\
+name = "paper-wind"
+controllers = ["model_free", "decoupling"]
+levels = ["linear", "hinge"]
+
+[scenario]
+timeout = 10.0
+tol = 0.02
+
+[environment]
+seeds = 8
+augment = "base+observer"
+deck = { lever = [-40.0, 0.0, 6.0], ramp = 5.0, sea = { Hs = { values = [0.5, 1.9] }, Tp = 7.5 } }
+wind = { speed = { linspace = [0.0, 10.0, 3] }, turbulence = { W20 = 8.0, height = 10.0 } }
+limits = {}
 """,
     "summary": """\
 name = "maps"
@@ -758,6 +777,8 @@ def _example_configs(config: Any) -> list[str]:
     for path in sorted((ROOT / "sweeps").glob("*.toml")):
         try:
             data = tomllib.loads(path.read_text())
+            if isinstance(data.get("environment"), dict):  # its `file` is relative to the config
+                data["environment"] = {"base_dir": str(path.parent), **data["environment"]}
             config.SweepConfig.model_validate(data)
         except Exception:  # not a sweep config (e.g. a tuning config): listed where it belongs
             continue
@@ -779,6 +800,7 @@ def render() -> str:
         config.Summary: "[`[summary]`](#summary)",
         config.MapSpec: "[`[[summary.maps]]`](#summarymaps)",
         config.BestSpec: "[`[summary.best]`](#summarybest)",
+        config.EnvironmentTable: "[`[environment]`](#environment)",
     }
     stale = stale_descriptions(config)
     if stale:
@@ -840,6 +862,7 @@ def render() -> str:
             "(`best/part-*.parquet`); `load_summary` merges them. Designs outside an axis range "
             "fall in no cell; padding never counts. Result columns named by a summary are checked "
             "against the sweep's outputs before the results folder is made.", ""]
+    out += _environment_section(config)
     # the execution settings a config may carry, else only their environment variables
     run_keys = config.Run.model_fields
     writers = ("`[run] writers` or `$UAVLAND_SWEEP_WRITERS`, which overrides it" if "writers" in run_keys
@@ -851,6 +874,47 @@ def render() -> str:
     out += _example_configs(config) + [""]
     text = "\n".join(out)
     return re.sub(r"\n{3,}", "\n\n", text).rstrip("\n") + "\n"
+
+
+def _environment_section(config: Any) -> list[str]:
+    """`[environment]`: its own keys, the sweepable fields and the columns (`levels.environment`)."""
+    from uavland_jax.sweep.levels import environment as level
+
+    out = ["## [environment]", ""]
+    out += ["Optional. The hinge level flies every design in this environment (deck motion, wind, "
+            "actuator limits, sensing: [environment](environment.md)), `seeds` times, and stores per "
+            "design the aggregates over the seeds. Without it the rows are those of the laboratory, "
+            "as before the table existed (same columns, same config hash). The MJX level does not "
+            "fly it (a config naming both is rejected); `uavland paper --environment FILE --level mjx` "
+            "does.", ""]
+    out += ["| key | type | default | description |", "| --- | --- | --- | --- |",
+            "| `file` | string | omitted | An environment file (a TOML file holding one `[environment]` "
+            "table, `environments/*.toml`), relative to the config's folder; the inline keys are "
+            "merged over its table. The hash covers its content, not its name. |",
+            f"| `seeds` | integer | `{config.EnvironmentTable.model_fields['seeds'].default}` | Monte "
+            "Carlo repetitions per design: the environment's `seed` + 0, 1, ..., `seeds` - 1, the same "
+            "realisations for every design (common random numbers). |",
+            "| `augment` | string | `\"as printed\"` | Controller additions: "
+            + ", ".join(f"`\"{a}\"`" for a in config.AUGMENT_NAMES)
+            + " (base-motion compensation, disturbance observer; `hinge_level.Augment`). |",
+            "| any other key | | | A key of the environment table ([environment](environment.md)): "
+            "`seed`, `description`, `[environment.deck]`, `.wind`, `.limits`, `.sensing`. |", ""]
+    out += ["A number of the environment table may instead be a grid or random [parameter "
+            "value](#parameter-values) (not an expression): a sweep axis like a Plant field, stored "
+            "as the column `env_` + its path with `_` for `.` (`wind.speed` -> `env_wind_speed`), "
+            "usable in `zip` groups, `[summary]` maps and expressions. The fields that can be swept "
+            "(the rest sets the program's structure):", ""]
+    out += [", ".join(f"`{a}`" for a in config.ENV_AXES) + ".", ""]
+    out += ["Each end of each axis is checked like a fixed value (ranges, types) before the sweep "
+            "runs. Without `limits.thrust` the thrust range is [0, 2 m g] of each design's UAV.", ""]
+    out += ["Columns of the hinge level in an environment, over the seeds of a design: "
+            "`rollout_status` (the worst), `landed` (fraction of seeds that completed), `segments` "
+            "(the fewest), `t_complete` (mean over the seeds that completed) and `t_complete_worst` "
+            "(the latest; NaN unless every seed completed), and a mean `M` and a largest `M_worst` "
+            "for every M of " + ", ".join(f"`{m}`" for m in level.FLOAT_METRICS)
+            + ". A row is `ok` only when every seed completed.", ""]
+    out += _example_block("environment") + [""]
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -76,3 +76,54 @@ def test_paper_mjx_writes_the_hinge_levels_table_and_figures(tmp_path):
 def test_paper_rejects_bad_horizon(tmp_path, value):
     res = CliRunner().invoke(app, ["paper", "--t-max", value, "--out", str(tmp_path)])
     assert res.exit_code != 0 and "expected a positive finite horizon" in res.output
+
+
+# `uavland paper --environment FILE --level mjx`: an environment without a deck (fixed base: the
+# cheaper MJX program) with mean wind and the default limits, over 0.1 s. One compilation of the
+# nine-member program (three controllers x three variants); the direct call below reuses it.
+_ENV_TOML = """
+[environment]
+description = "tiny: wind and limits"
+[environment.wind]
+speed = 3.0
+direction_deg = 90.0
+[environment.limits]
+"""
+
+
+@pytest.mark.slow
+def test_paper_environment_mjx_writes_table_series_and_figures(tmp_path):
+    import math
+
+    from uavland_jax.arm.model import Q_HOME
+    from uavland_jax.environment import load_environment
+    from uavland_jax.environment.limits import LWR4_POSITION_MAX_DEG
+    from uavland_jax.environment.paper import run_paper_environment_mjx
+
+    env_file = tmp_path / "tiny.toml"
+    env_file.write_text(_ENV_TOML)
+    out = tmp_path / "paper_env_mjx"
+    t_max = 0.1
+    res = CliRunner().invoke(app, ["paper", "--environment", str(env_file), "--level", "mjx", "--t-max", str(t_max),
+                                   "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    for name in ("comparison.md", "comparison.parquet", "timeseries.parquet", "fig_environment.png",
+                 "fig_decoupling_as_printed.png", "fig_model_free_base_observer.png"):
+        assert (out / name).stat().st_size > 0, name
+    table = pd.read_parquet(out / "comparison.parquet")
+    assert list(zip(table["controller"], table["variant"], strict=True)) == [
+        (c, v) for c in ("model_free", "coupled", "decoupling") for v in ("as printed", "base", "base+observer")]
+    assert set(table["level"]) == {"mjx"} and (table["environment"] == "tiny: wind and limits").all()
+    # the home posture's joint 2 is outside the LWR's +-120 deg from the start (closed form from
+    # Q_HOME); in 0.1 s no other joint leaves its range, so the status says "outside from the start"
+    excess = math.radians(abs(math.degrees(Q_HOME[1])) - LWR4_POSITION_MAX_DEG[1])
+    np.testing.assert_allclose(table["joint_excess_start_2"], excess, rtol=1e-12)
+    assert (table["joint_status"] == 2).all() and "outside from the start: q2" in (out / "comparison.md").read_text()
+    # the air velocity at the UAV is the mean wind (no deck: no ramp), 3 m/s towards +y
+    series = pd.read_parquet(out / "timeseries.parquet")
+    np.testing.assert_allclose(series[["v_air_x", "v_air_y", "v_air_z"]].to_numpy(), [[0.0, 3.0, 0.0]] * len(series),
+                               rtol=0, atol=1e-12)
+    assert (table["peak_wind_force"] > 0).all()
+    # one number against a direct call of the library (the same compiled program)
+    direct, _ = run_paper_environment_mjx(load_environment(env_file), t_max=t_max)
+    np.testing.assert_allclose(table["mse_att"], direct["mse_att"], rtol=1e-12, atol=0)

@@ -287,6 +287,7 @@ def sweep(
     """Evaluate a sweep config into a parquet results folder (`uavland_jax.sweep.run`)."""
     from uavland_jax import sweep as sw
     from uavland_jax.sweep import distributed as dist
+    from uavland_jax.sweep.validate import located
 
     out = out_path(out)
     data = read_toml(config, "sweep config")
@@ -297,7 +298,7 @@ def sweep(
     try:
         if distributed or coordinator is not None:
             dist.initialize(coordinator, num_processes, process_id)
-        cfg = sw.parse(data, config)
+        cfg = sw.parse(located(data, config), config)
         if dry_run:
             typer.echo(sw.dry_run(cfg))
             return

@@ -45,9 +45,15 @@ def load_config(path: str | Path) -> SweepConfig:
     data = read_toml(path, "sweep config")
     if "controller" in data and "controllers" not in data:
         raise ConfigError(f"{path}: this is a tuning config (it has `controller`); run it with `uavland tune {path}`")
-    if isinstance(data.get("environment"), dict):  # `environment.file` is relative to the config
-        data["environment"] = {"base_dir": str(path.parent), **data["environment"]}
-    return parse(data, str(path))
+    return parse(located(data, path), str(path))
 
 
-__all__ = ["load_config", "parse"]
+def located(data: dict[str, Any], path: str | Path) -> dict[str, Any]:
+    """The config data read from `path` with its `[environment]` told the config's folder (its
+    `file` and a recorded deck are relative to it)."""
+    if isinstance(data.get("environment"), dict):
+        data = {**data, "environment": {"base_dir": str(Path(path).parent), **data["environment"]}}
+    return data
+
+
+__all__ = ["load_config", "located", "parse"]
