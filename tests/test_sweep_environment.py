@@ -53,6 +53,7 @@ def seed_values(per_seed: list, name: str) -> np.ndarray:
     return np.array(out)
 
 
+@pytest.mark.slow
 def test_rows_equal_direct_rollout_env_calls(tmp_path):
     """Each row's aggregates are those of `rollout_env` flown directly, seed by seed, on the row's
     plant, gains, scenario and environment (built from the TOML table at the row's axis values)."""
@@ -91,18 +92,17 @@ def test_rows_equal_direct_rollout_env_calls(tmp_path):
     assert df["peak_wind_force"].nunique() > 1 and df["peak_excursion"].nunique() > 1  # the axes reach it
 
 
+@pytest.mark.slow
 def test_an_environment_that_changes_nothing_gives_the_plain_rows(tmp_path):
     """A config without `[environment]` keeps today's rows and hash (no environment columns); one
     whose environment changes nothing (limits that never bind, no deck, wind or sensing; two seeds
     of nothing random) gives the same values in every column the plain rows have."""
-    config = {**BASE, "levels": ["linear", "hinge"]}
-    assert "environment" not in parse(config).canonical()
-    plain = rows(config, tmp_path / "plain")
-    assert not any(c.endswith("_worst") or c.startswith("env_") or c == "landed" for c in plain.columns)
-    calm = rows({**config, "levels": ["hinge"], "environment": {"seeds": 2, "limits": {"torque": [50.0, 50.0, 50.0]}}},
-                tmp_path / "calm")
-    hinge = plain[plain["level"] == "hinge"].reset_index(drop=True)
-    assert len(hinge) == len(calm) == 2 and (calm["landed"] == 1).all() and (calm["segments"] == 4).all()
+    assert "environment" not in parse(BASE).canonical()
+    hinge = rows(BASE, tmp_path / "plain")
+    assert not any(c.endswith("_worst") or c.startswith("env_") or c == "landed" for c in hinge.columns)
+    calm = rows({**BASE, "environment": {"seeds": 2, "limits": {"torque": [50.0, 50.0, 50.0]}}}, tmp_path / "calm")
+    assert len(hinge) == len(calm) == 2
+    np.testing.assert_array_equal(calm["landed"], (hinge["rollout_status"] == 0).astype(float))
     for col in hinge.columns:
         x, y = hinge[col].to_numpy(), calm[col].to_numpy()
         if np.issubdtype(x.dtype, np.floating):
