@@ -145,3 +145,31 @@ def test_environment_needs_the_hinge_level():
         parse({**BASE, "levels": ["linear"], "environment": {"seeds": 2}})
     with pytest.raises(ConfigError, match="the mjx level does not fly a sweep's"):
         parse({**BASE, "levels": ["hinge", "mjx"], "environment": {"seeds": 2}})
+
+
+def test_example_config_loads_and_hashes_its_environment_by_content(tmp_path):
+    """sweeps/paper_moderate.toml loads (its file relative to the config), its canonical form parses
+    back to the same config, and the hash follows the environment's content, not its file's name
+    or folder."""
+    import shutil
+    from pathlib import Path
+
+    from uavland_jax.sweep import load_config
+
+    root = Path(__file__).resolve().parents[1]
+    config = load_config(root / "sweeps" / "paper_moderate.toml")
+    assert config.environment.seeds == 8 and list(config.environment.columns()) == ["env_wind_speed"]
+    assert config.environment.config().sensing.latency == 10  # the file's table, merged
+    again = parse(config.canonical())
+    assert again == config and again.hash() == config.hash()
+    (tmp_path / "sweeps").mkdir()
+    (tmp_path / "envs").mkdir()
+    shutil.copy(root / "environments" / "moderate.toml", tmp_path / "envs" / "other_name.toml")
+    text = (root / "sweeps" / "paper_moderate.toml").read_text()
+    moved = text.replace("../environments/moderate.toml", "../envs/other_name.toml")
+    (tmp_path / "sweeps" / "c.toml").write_text(moved)
+    assert load_config(tmp_path / "sweeps" / "c.toml").hash() == config.hash()
+    (tmp_path / "sweeps" / "d.toml").write_text(text.replace("seeds = 8", "seeds = 9"))
+    (tmp_path / "environments").mkdir()
+    shutil.copy(root / "environments" / "moderate.toml", tmp_path / "environments" / "moderate.toml")
+    assert load_config(tmp_path / "sweeps" / "d.toml").hash() != config.hash()
