@@ -30,7 +30,8 @@ def sweep_estimate(config: SweepConfig) -> dict[str, Any]:
     Returns a dict: designs, cases, chunks, chunk_size, `table_bytes` (the Sobol'/LHS table),
     `chunk_bytes` (host memory of one chunk's rows, upper bound), `host_bytes` (what the run holds
     at once: the table and the chunks in flight), `rollout_steps` (control steps per rollout, 0
-    for a linear sweep) and `budget` (`memory_budget`).
+    for a linear sweep), `seeds` (rollouts per design at the hinge level: `[environment] seeds`, else
+    1) and `budget` (`memory_budget`).
     """
     specs = config.tables()
     n_random = sum(isinstance(v, Uniform | LogUniform) for v in specs.values())
@@ -48,7 +49,8 @@ def sweep_estimate(config: SweepConfig) -> dict[str, Any]:
         steps = math.ceil(len(DEFAULT_SETPOINTS) * timeout / DT_DEFAULT)
     return {"designs": designs, "cases": cases, "chunks": chunks, "chunk_size": chunk, "table_bytes": table,
             "chunk_bytes": chunk_bytes, "host_bytes": table + chunk_bytes * (IN_FLIGHT * writers + 1),
-            "rollout_steps": steps, "budget": memory_budget()}
+            "rollout_steps": steps, "seeds": config.environment.seeds if config.environment is not None else 1,
+            "budget": memory_budget()}
 
 
 def check_sweep(config: SweepConfig) -> dict[str, Any]:
@@ -84,6 +86,9 @@ def describe(e: dict[str, Any]) -> list[str]:
              f"budget {gb(e['budget'])} (${MEMORY_ENV})"]
     if e["rollout_steps"]:
         lines.append(f"  rollouts: {e['rollout_steps']} control steps each")
+    if e.get("seeds", 1) > 1:  # `[environment]`: one program flies chunk_size x seeds rollouts
+        lines.append(f"  environment: {e['seeds']} Monte Carlo rollouts per design, "
+                     f"{e['chunk_size'] * e['seeds']} per chunk of the hinge level")
     return lines
 
 
