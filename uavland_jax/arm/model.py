@@ -62,8 +62,10 @@ _TOOL_LEN = 0.08
 Q_HOME = np.array([-2.819842, 2.278715, 0.0, -1.276837, 0.0, -1.001878, 2.819842])
 """Elbow-down home posture [rad]: the wrist 0.632 m from the shoulder, 0.05 m below it, the elbow
 below the shoulder-wrist line, flange pointing up with zero yaw (q1 + q7 = 0 and
-q2 + q4 + q6 = 0, so R_EE = I). q2 = 131 deg lies outside the real LWR's +-120 deg; joint limits
-are not modelled."""
+q2 + q4 + q6 = 0, so R_EE = I). q2 = 131 deg lies outside the real LWR's +-120 deg (the same
+joint and sign convention as the LWR's A2; elbow up would put q6 at about -132 deg instead,
+docs/environment.md); joint limits are not modelled, and the MJX level in an environment reports
+joint 2 as outside its range from the start (`environment.mjx_level.JOINT_STATUS`)."""
 
 BASE_POS = (1.2, 0.2, 0.0215)
 """Arm base position [m]: puts the UAV's CM at the hinge level's default start (0.60, 0, 0.50) for

@@ -17,7 +17,9 @@ limits `LWR4_TORQUE_MAX` = (176, 176, 100, 100, 100, 38, 38) N m, the values quo
 LWR 4+ (KUKA Roboter GmbH, LWR 4+ specification; not re-checked against the data sheet here;
 the kuka-isir/rtt_lwr URDF used for the link masses lists 200, 200, 100, 100, 100, 30, 30 N m),
 and joint position limits +-(170, 120, 170, 120, 170, 120, 170) deg (the same in both sources).
-Note that the MJX home posture puts joint 2 at 131 deg, outside its +-120 deg (uavland_jax.arm.model).
+Note that the MJX home posture puts joint 2 at 131 deg, outside its +-120 deg (uavland_jax.arm.model;
+the posture's geometry needs it, docs/environment.md): the MJX level reports such a joint as
+outside from the start (`mjx_level.JOINT_STATUS` 2), not as one that left its range.
 """
 
 from __future__ import annotations
