@@ -56,7 +56,8 @@ from uavland_jax.sweep.levels.scenario import horizon, scenario_of
 
 _deg = jnp.deg2rad
 # Axis path -> (the Environment leaf it sets, as attribute names from the top, and the conversion
-# from the config's unit). The turbulence's W20 and height set sigma and length together (`_turbulence`).
+# from the config's unit). The turbulence's W20 and height set sigma and length together
+# (`environments`, through `wind.low_altitude`); their entries here name only the part.
 LEAVES: dict[str, tuple[tuple[str, ...], Any]] = {
     "deck.ramp": (("ramp",), None),
     "deck.sea.Hs": (("deck", "Hs"), None),
