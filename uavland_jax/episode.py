@@ -465,10 +465,13 @@ class SmoothMetrics(NamedTuple):
     peak_tilt: jax.Array  # deg
     path_dev: jax.Array  # m
     failed: jax.Array  # bool, diverged or non-finite within the horizon
+    peaks: dict = {}  # name -> log sum_t exp(Applied.peaks[name]) over the live steps (`run_scheduled(signals=)`)
+    means: dict = {}  # name -> sum_t Applied.means[name] dt / horizon over the live steps
 
 
 def run_scheduled(level: Level, x0: Any, path: Route, tol: Any, schedule: Schedule,
-                  bounded: Callable[[Any], Any] = lambda x: True, inputs: Any = None) -> SmoothMetrics:
+                  bounded: Callable[[Any], Any] = lambda x: True, inputs: Any = None,
+                  signals: bool = False) -> SmoothMetrics:
     """One episode in time-scheduled mode (module docstring); differentiable in the level's leaves.
 
     Args:
@@ -477,9 +480,13 @@ def run_scheduled(level: Level, x0: Any, path: Route, tol: Any, schedule: Schedu
       schedule: static `Schedule`.
       bounded: x -> () bool, the state within `schedule.max_rate` / `max_speed`.
       inputs: per-step inputs, a pytree with leading axis S * steps_per_segment (None: none).
+      signals: static; also accumulate the level's `Applied.peaks` as log-sum-exp over the live
+        steps (a smooth max: the level emits its signal already scaled by its sharpness, beta x,
+        and the caller divides by beta) and `Applied.means` as means over the horizon, into
+        `SmoothMetrics.peaks` / `means` (off: they are {} and cost nothing).
 
     Returns:
-      `SmoothMetrics` (scalars).
+      `SmoothMetrics` (scalars; `peaks` / `means` elementwise as the level emits them).
     """
     dt = schedule.dt
     max_tilt = np.radians(schedule.max_tilt_deg)
@@ -489,7 +496,7 @@ def run_scheduled(level: Level, x0: Any, path: Route, tol: Any, schedule: Schedu
 
     def one_step(carry, seg, ex):
         r_start, r_d = seg
-        x_frozen, failed, acc = carry
+        x_frozen, failed, acc, sig = carry
         # After a failure the step is taken from the start state instead of the frozen one and its
         # result is thrown away: a frozen, diverged state can overflow in the step, and even a
         # discarded overflow poisons the adjoint (jnp.where's cotangent 0 * inf = NaN), which made
@@ -521,7 +528,11 @@ def run_scheduled(level: Level, x0: Any, path: Route, tol: Any, schedule: Schedu
             jnp.logaddexp(m_tilt, beta * tilt1 * deg),
             jnp.logaddexp(m_path, beta * segment_distance(obs1.r, r_start, r_d, floor=1e-6) / PATH_UNIT),
         )
-        return (x1, failed1, acc1), None
+        if signals:
+            sig_peaks, sig_means = sig
+            sig = ({k: jnp.where(live, jnp.logaddexp(v, ap.peaks[k]), v) for k, v in sig_peaks.items()},
+                   {k: v + jnp.where(live, ap.means[k], 0.0) * dt for k, v in sig_means.items()})
+        return (x1, failed1, acc1, sig), None
 
     n = schedule.steps_per_segment()
 
@@ -536,8 +547,15 @@ def run_scheduled(level: Level, x0: Any, path: Route, tol: Any, schedule: Schedu
     low = jnp.asarray(-1e30)  # logaddexp's start; -inf would make its gradient inf - inf = NaN
     acc0 = (zero, zero, zero, zero, low, low, low, low)
     S = path.targets.shape[0]
+    sig0 = ({}, {})
+    if signals:  # the signals' shapes and dtypes, from one step of the start state (traced, not run)
+        ap0 = jax.eval_shape(lambda: level.act(x0, level.observe(x0), path.targets[0],
+                                               None if inputs is None else jax.tree.map(lambda a: a[0], inputs))[1])
+        sig0 = ({k: jnp.full(v.shape, -1e30, v.dtype) for k, v in ap0.peaks.items()},
+                {k: jnp.zeros(v.shape, v.dtype) for k, v in ap0.means.items()})
     xs = None if inputs is None else jax.tree.map(lambda a: a.reshape(S, n, *a.shape[1:]), inputs)
-    (_, failed, acc), _ = jax.lax.scan(segment, (x0, jnp.asarray(False), acc0), ((path.starts, path.targets), xs))
+    (_, failed, acc, sig), _ = jax.lax.scan(segment, (x0, jnp.asarray(False), acc0, sig0),
+                                            ((path.starts, path.targets), xs))
     s_e2, s_att, s_out, s_eff, m_acc, m_tau, m_tilt, m_path = acc
     horizon = n * dt * S
     T = jnp.maximum(s_out, dt)
@@ -551,6 +569,8 @@ def run_scheduled(level: Level, x0: Any, path: Route, tol: Any, schedule: Schedu
         peak_tilt=m_tilt / beta,
         path_dev=m_path / beta * PATH_UNIT,
         failed=failed,
+        peaks=sig[0],
+        means={k: v / horizon for k, v in sig[1].items()},
     )
 
 

@@ -82,6 +82,18 @@ An environment (`objective.smooth_rollout_env`, the disturbed hinge level; robus
     cvar_weight = 1.0
     augment = "as printed"          # or "base", "observer", "base+observer" (Augment.name)
 
+Tuning for landing (`tuning.landing`): `risk = "landing"` minimises the mean over the seeds of the
+soft failure probability under the landing criterion of `[criterion]` (the envelope configs'
+table, `envelope.config`; the fresh re-evaluation judges every design by it)::
+
+    [objective]
+    risk = "landing"
+    landing_temperature = 0.1       # relative width of the soft indicators (0: the hard criterion)
+    tracking_weight = 0.0           # + this times the tracking objective per seed
+    [criterion]
+    max_tilt_deg = 10.0             # deg; max_path_dev [m], max_torque_frac, max_sat_time [s],
+    max_rel_speed = 0.5             # m/s: a missing key is not checked
+
 The environment's `sensing.latency` counts control ticks at `eval.dt` (the rate of the fresh
 re-evaluation, `rollout_env`); the objective, at its coarser `objective.dt`, holds the same delay
 in seconds, rounded to its own ticks.
@@ -97,6 +109,7 @@ import pydantic
 from pydantic import AllowInfNan, BaseModel, ConfigDict, Field, Strict, model_validator
 
 from uavland_jax.controllers import CONTROLLERS
+from uavland_jax.envelope.config import CriterionConfig
 from uavland_jax.environment import config as env_config
 from uavland_jax.environment.hinge_level import AUGMENTS, Augment
 from uavland_jax.errors import ConfigError
@@ -223,6 +236,8 @@ class ObjectiveConfig(_Model):
     cvar_alpha: Annotated[float, Strict(), AllowInfNan(False), Field(ge=0, lt=1)] = 0.9
     cvar_weight: Annotated[float, Strict(), AllowInfNan(False), Field(ge=0)] = 1.0
     augment: Literal[tuple(AUGMENT_NAMES)] = "as printed"
+    landing_temperature: PosNumber = 0.1
+    tracking_weight: Annotated[float, Strict(), AllowInfNan(False), Field(ge=0)] = 0.0
     remat: bool = True
     weights: MetricTable = MetricTable()
     scales: MetricTable = MetricTable()
@@ -353,9 +368,21 @@ class TuneConfig(_Model):
     robust: RobustConfig = RobustConfig()
     optimizer: OptimizerConfig = OptimizerConfig()
     eval: EvalConfig = EvalConfig()
+    criterion: CriterionConfig | None = None
 
     @model_validator(mode="after")
     def _check(self) -> TuneConfig:
+        if self.objective.risk == "landing":
+            if self.environment is None:
+                raise ValueError("objective.risk = 'landing': expected an [environment] table (the Monte Carlo "
+                                 "seeds the landing probability is over), found none")
+            if self.criterion is None or not self.criterion.model_dump(exclude_none=True):
+                raise ValueError("objective.risk = 'landing': expected a [criterion] table with at least one limit "
+                                 "(max_tilt_deg, max_path_dev, max_torque_frac, max_sat_time, max_rel_speed), "
+                                 f"found {None if self.criterion is None else {}}")
+        if self.criterion is not None and self.environment is None:
+            raise ValueError("criterion: the landing criterion judges rollouts in an environment; expected an "
+                             "[environment] table, found none")
         bad = sorted(set(self.plant) - set(field_names()))
         if bad:
             raise ValueError(f"plant: unknown field(s) {bad}; fields are {field_names()}")
@@ -451,10 +478,26 @@ class TuneConfig(_Model):
                               remat=o.remat),
             weights=pick(o.weights, Weights()), scales=pick(o.scales, Scales()), combine=o.combine,
             combine_beta=o.combine_beta, reduce=o.reduce, reduce_beta=o.reduce_beta, fail_penalty=o.fail_penalty,
-            risk=o.risk, cvar_alpha=o.cvar_alpha, cvar_weight=o.cvar_weight, augment=AUGMENT_NAMES[o.augment])
+            risk=o.risk, cvar_alpha=o.cvar_alpha, cvar_weight=o.cvar_weight, augment=AUGMENT_NAMES[o.augment],
+            landing=self.landing())
 
     def settings(self) -> TunerSettings:
         return self.optimizer.settings()
+
+    def build_criterion(self):
+        """The landing criterion of `[criterion]` (`envelope.criterion.Criterion`; no limits without one)."""
+        from uavland_jax.envelope.criterion import Criterion
+
+        return Criterion() if self.criterion is None else self.criterion.build()
+
+    def landing(self):
+        """The smooth landing settings (`tuning.landing.Landing`) with risk "landing", else None."""
+        from uavland_jax.tuning.landing import Landing
+
+        if self.objective.risk != "landing":
+            return None
+        return Landing.from_criterion(self.build_criterion(), self.objective.landing_temperature,
+                                      self.objective.tracking_weight)
 
     def nominal_plant(self):
         """The plant of the fixed `[plant]` fields (swept fields at the AR.Drone's values)."""

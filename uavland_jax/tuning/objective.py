@@ -59,6 +59,7 @@ from uavland_jax.episode import Schedule, SmoothMetrics, run_scheduled
 from uavland_jax.plant import Plant, field_names
 from uavland_jax.rollout import Loop, hinge_level, hinge_path
 from uavland_jax.scenario import Scenario
+from uavland_jax.tuning.landing import Landing, landing_level, soft_landing
 from uavland_jax.tuning.parametrize import Parametrization
 from uavland_jax.tuning.risk import risk
 
@@ -97,7 +98,7 @@ def smooth_rollout(plant: Plant, K: dict[str, jax.Array], scenario: Scenario, co
 
 def smooth_rollout_env(plant: Plant, K: dict[str, jax.Array], scenario: Scenario, controller: str,
                        env: Environment, schedule: Schedule = _SCHEDULE, augment: Augment = _AUGMENT,
-                       observer: ObserverGains | None = None) -> SmoothMetrics:
+                       observer: ObserverGains | None = None, landing: Landing | None = None) -> SmoothMetrics:
     """`smooth_rollout` in an environment: the disturbed hinge level of `rollout_env`
     (`environment.hinge_level.environment_level`: deck, wind, limits, sensing, augmentations) in
     `episode`'s time-scheduled mode. Differentiable in the gains.
@@ -108,6 +109,8 @@ def smooth_rollout_env(plant: Plant, K: dict[str, jax.Array], scenario: Scenario
         sensing latency counts steps of `schedule.dt` (`TuneConfig` converts it).
       augment: static controller additions. observer: observer gains (default
         `ObserverGains.default()`).
+      landing: static; with settings, the level also emits the smooth landing signals
+        (`tuning.landing.landing_level`) into `SmoothMetrics.peaks` / `means`.
 
     Returns:
       `SmoothMetrics` (scalars).
@@ -125,7 +128,11 @@ def smooth_rollout_env(plant: Plant, K: dict[str, jax.Array], scenario: Scenario
         x = s.loop.x
         return (jnp.sum(x.w**2) < schedule.max_rate**2) & (jnp.sum(x.v**2) < schedule.max_speed**2)
 
-    return run_scheduled(level, init(x0), path, scenario.tol, schedule, bounded)
+    s0 = init(x0)
+    if landing is not None:
+        level, s0, bounded = landing_level(landing, level, s0, plant, env, path, scenario.tol, dt, deck_point,
+                                           schedule)
+    return run_scheduled(level, s0, path, scenario.tol, schedule, bounded, signals=landing is not None)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -177,7 +184,10 @@ class Problem:
       reduce: over the flown plants, "mean" or "smooth_max" (sharpness `reduce_beta`).
       fail_penalty: added per failed (diverged) flown plant.
       risk: over the Monte Carlo seeds of one flown plant in an environment, "mean", "mean_cvar"
-        (mean + `cvar_weight` CVaR_`cvar_alpha`) or "cvar" (`tuning.risk`).
+        (mean + `cvar_weight` CVaR_`cvar_alpha`), "cvar" (`tuning.risk`), or "landing": the mean
+        over the seeds of the soft failure probability 1 - p_land (`tuning.landing`, settings
+        `landing`) plus `landing.tracking_weight` times the tracking objective.
+      landing: the smooth landing probability's settings (`tuning.landing.Landing`; with "landing").
       augment: the controller additions flown in an environment (`environment.hinge_level.Augment`).
     """
 
@@ -195,6 +205,7 @@ class Problem:
     cvar_alpha: float = 0.9
     cvar_weight: float = 1.0
     augment: Augment = _AUGMENT
+    landing: Landing | None = None
 
     @property
     def controller(self) -> str:
@@ -225,6 +236,7 @@ class Evaluation(NamedTuple):
       metrics: `SmoothMetrics` with a leading axis P (flown plants); in an environment the mean
         over the seeds (`failed`: the fraction of seeds that failed).
       outcomes: (P, S) the objective of each flown plant and seed (S = 1 without environment).
+      landing: (P, S) the soft probability of landing of each (`Problem.risk` "landing"), else None.
 
     The design's `ok` flag is not part of it: its diagnostics (Routh-Hurwitz bisection) would
     double the compile time of the gradient; `study.tune` checks the tuned design instead.
@@ -233,6 +245,7 @@ class Evaluation(NamedTuple):
     value: jax.Array
     metrics: SmoothMetrics
     outcomes: jax.Array | None = None
+    landing: jax.Array | None = None
 
 
 def evaluate(problem: Problem, theta: dict[str, jax.Array], design_plant: Plant, flown: Plant,
@@ -273,16 +286,26 @@ def _evaluate_env(problem: Problem, K: dict[str, jax.Array], flown: Plant, scena
     if seeds is None:
         raise ValueError("evaluate: an environment needs seeds, (S,) int32; found None")
 
+    landing = problem.landing if problem.risk == "landing" else None
+    if problem.risk == "landing" and landing is None:
+        raise ValueError("evaluate: risk 'landing' needs Problem.landing (tuning.landing.Landing); found None")
+
     def fly(p, seed):
         return smooth_rollout_env(p, K, scenario, problem.controller, env.replace(seed=seed), problem.schedule,
-                                  problem.augment)
+                                  problem.augment, landing=landing)
 
     per = jax.vmap(lambda p: jax.vmap(lambda sd: fly(p, sd))(seeds))(flown)  # (P, S)
     vals = combine_metrics(problem, per)
+    p_land = None
+    if landing is not None:
+        horizon = problem.schedule.steps_per_segment() * problem.schedule.dt * scenario.setpoints.shape[-2]
+        p_land = soft_landing(landing, per, scenario.tol, horizon).success
+        vals = (1.0 - p_land) + landing.tracking_weight * vals
+        per = per._replace(peaks={}, means={})
     per_plant = risk(vals, problem.risk, problem.cvar_alpha, problem.cvar_weight)
     value = jnp.mean(per_plant) if problem.reduce == "mean" else _smooth_max(per_plant, problem.reduce_beta)
     metrics = jax.tree.map(lambda a: jnp.mean(a.astype(vals.dtype), axis=1), per)
-    return Evaluation(value=value, metrics=metrics, outcomes=vals)
+    return Evaluation(value=value, metrics=metrics, outcomes=vals, landing=p_land)
 
 
 def objective_fn(problem: Problem, design_plant: Plant, flown: Plant, scenario: Scenario,

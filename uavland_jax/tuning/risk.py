@@ -18,6 +18,7 @@ pushes on the worst seeds.
 | "mean"        | mean_i x_i                                     |
 | "mean_cvar"   | mean_i x_i + weight CVaR_alpha(x)              |
 | "cvar"        | CVaR_alpha(x)                                  |
+| "landing"     | mean_i x_i, x_i the soft failure probability of seed i (`tuning.landing`) |
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-RISKS = ("mean", "mean_cvar", "cvar")
+RISKS = ("mean", "mean_cvar", "cvar", "landing")
 
 
 def tail_weights(n: int, alpha: float) -> jax.Array:
@@ -55,7 +56,7 @@ def cvar(x: jax.Array, alpha: float, axis: int = -1) -> jax.Array:
 
 def risk(x: jax.Array, measure: str = "mean", alpha: float = 0.9, weight: float = 1.0, axis: int = -1) -> jax.Array:
     """The risk `measure` of the outcomes along `axis` (module table)."""
-    if measure == "mean":
+    if measure in ("mean", "landing"):
         return jnp.mean(x, axis=axis)
     if measure == "mean_cvar":
         return jnp.mean(x, axis=axis) + weight * cvar(x, alpha, axis)
