@@ -358,11 +358,13 @@ def tune_config(cfg: Any, out: str, log: Any = print) -> pd.DataFrame:
     objective and a fresh hinge-level rollout, plus MJX rows with `eval.mjx`), `convergence.png`.
     With `[environment]` the objective flies the training seeds, and `robust.parquet` /
     `robust.md` compare the paper's poles, the tuned poles and a random search with as many
-    objective evaluations on fresh seeds (`tuning.robust`).
+    objective evaluations on fresh seeds, judged by the landing criterion of `[criterion]`
+    (`tuning.robust`; `robust_seeds.parquet`: the verdict of every design on every fresh seed).
 
     Returns:
       The evaluation table.
     """
+    t_start = time.perf_counter()
     os.makedirs(out, exist_ok=True)
     problem = cfg.problem()
     plant = cfg.nominal_plant()
@@ -382,21 +384,25 @@ def tune_config(cfg: Any, out: str, log: Any = print) -> pd.DataFrame:
     res.history.to_parquet(os.path.join(out, "history.parquet"), index=False)
 
     paper_poles = {ax: jnp.asarray(p, jnp.complex128) for ax, p in PAPER_POLES[cfg.controller].items()}
-    paper_value = float(evaluate(problem, problem.param.paper_theta(), plant, flown, scenario, env, seeds).value)
+    if env is not None:  # the screen's / random search's compiled forward (`value_batch`), not a new compile
+        paper_value = float(value_batch(problem, plant, flown, scenario,
+                                        {ax: v[None] for ax, v in problem.param.paper_theta().items()},
+                                        env=env, seeds=seeds)[0])
+    else:
+        paper_value = float(evaluate(problem, problem.param.paper_theta(), plant, flown, scenario, env, seeds).value)
     robust_summary = None
     if env is not None:
-        from uavland_jax.tuning.robust import format_robust, robust_evaluation
+        from uavland_jax.tuning.robust import format_robust, robust_evaluation, robust_header
 
         rs = random_search(problem, plant, flown, scenario, res.evals, jax.random.fold_in(key, 2), env=env,
                            seeds=seeds)
-        robust = robust_evaluation(cfg, problem, plant, flown, scenario, {
+        robust, per_seed = robust_evaluation(cfg, problem, plant, flown, scenario, {
             "paper": (problem.param.paper_theta(), paper_value, 0), "tuned": (res.theta, res.value, res.evals),
             "random search": (rs.theta, rs.value, res.evals)})
         robust.to_parquet(os.path.join(out, "robust.parquet"), index=False)
+        per_seed.to_parquet(os.path.join(out, "robust_seeds.parquet"), index=False)
         with open(os.path.join(out, "robust.md"), "w") as f:
-            f.write(f"Fresh seeds {int(robust['fresh_seed_first'][0])}..{int(robust['fresh_seed_last'][0])} "
-                    f"(training seeds {int(seeds[0])}..{int(seeds[-1])}); risk {cfg.objective.risk}, "
-                    f"alpha {cfg.objective.cvar_alpha}\n\n")
+            f.write(robust_header(cfg, robust, seeds, time.perf_counter() - t_start))
             f.write(format_robust(robust))
         log(format_robust(robust))
         robust_summary = robust.to_dict("records")
