@@ -19,15 +19,18 @@ by a smooth one over the scheduled run, with one relative temperature tau (`Land
 with beta_i = 1 / (k tau L_i) (k = `SHARPNESS`: the smooth max overestimates by at most
 k tau L_i log N, N steps) and the soft first entry w_t = q_t r_t, r_t = s((1 - |e_t| / tol) /
 (k tau)) the soft "inside", q_{t+1} = q_t (1 - r_t) the soft "not yet entered" (both on the last
-segment only). The soft success is the product of the parts: the soft probability that every
-limit holds and every set-point is reached. As tau -> 0 each sigmoid tends to the indicator of
+segment only). As the hard criterion's metrics cover the window from the start to completion,
+every step's contribution to the peaks and to the time saturated is weighted by q_t (log q_t
+added to the smooth maxima's arguments): a step after the soft completion drops out. The soft
+success is the product of the parts: the soft probability that every limit holds and every
+set-point is reached. As tau -> 0 each sigmoid tends to the indicator of
 its hard test and each smooth max / min to the max / min (`tests/test_tuning_landing.py` checks
 the indicator layer `soft_success_of` against `envelope.criterion.judge`).
 
-Two differences from the hard criterion remain at any temperature, both making the proxy
-stricter: the scheduled run holds each set-point for `segment_time` (reaching it later than
-that counts as not reached, where the event rollout waits up to `timeout`), and its peaks cover
-the whole horizon (the hold after the last set-point included), not only start to completion.
+One difference from the hard criterion remains at any temperature: the scheduled run holds each
+set-point for `segment_time` (reaching it later than that counts as not reached, where the event
+rollout waits up to `timeout`, and the next set-point is sent at the segment's end, not on
+arrival), so the disturbances meet the UAV at other points of its path than in the event rollout.
 """
 
 from __future__ import annotations
@@ -78,7 +81,7 @@ class Landing:
 
 class _Landed(NamedTuple):
     inner: Any  # the environment level's state (`environment.hinge_level.EnvLoop`)
-    q: Any  # () soft probability that the last set-point's tol ball was not entered yet
+    log_q: Any  # () log of the soft probability that the last set-point's tol ball was not entered yet
 
 
 def _sig(x):
@@ -126,20 +129,23 @@ def landing_level(landing: Landing, level: episode.Level, x0: Any, plant: Any, e
         v_deck = deck_point(t1).d_dot if deck_point is not None else jnp.zeros(3, dtype)
         v_rel = jnp.sqrt(jnp.sum((hinge.cm_velocity(plant, x1.loop.x) - v_deck) ** 2) + 1e-12)
         last = (k == S - 1).astype(dtype)
-        inside = last * _sig((1.0 - e / tol) / kt)
-        w = s.q * inside
+        z = (1.0 - e / tol) / kt
+        q = jnp.exp(s.log_q)  # this step is inside the metrics window (start to completion) with weight q
+        w = q * last * _sig(z)
         onehot = jnp.arange(S) == k
-        peaks = {"tilt": beta(0) * jnp.degrees(tilt), "path_dev": beta(1) * dev,
-                 "torque_frac": jax.nn.logsumexp(beta(2) * ratio),
+        # the window's weight enters the smooth maxima as log q (a step after completion drops out)
+        peaks = {"tilt": beta(0) * jnp.degrees(tilt) + s.log_q, "path_dev": beta(1) * dev + s.log_q,
+                 "torque_frac": jax.nn.logsumexp(beta(2) * ratio) + s.log_q,
                  "reach": jnp.where(onehot, -e / (kt * tol), low)}
-        means = {"sat": _sig((ratio - 1.0) / kt), "w": w, "wv": w * v_rel}
-        return _Landed(x1, s.q * (1.0 - inside)), ap._replace(peaks=peaks, means=means)
+        means = {"sat": q * _sig((ratio - 1.0) / kt), "w": w, "wv": w * v_rel}
+        # log(1 - last s(z)) = -last softplus(z): no log of a vanishing q, so no NaN in the adjoint
+        return _Landed(x1, s.log_q - last * jax.nn.softplus(z)), ap._replace(peaks=peaks, means=means)
 
     def bounded(s: _Landed) -> jax.Array:
         xs = s.inner.loop.x
         return (jnp.sum(xs.w**2) < schedule.max_rate**2) & (jnp.sum(xs.v**2) < schedule.max_speed**2)
 
-    return episode.Level(observe=observe, act=act), _Landed(x0, jnp.ones((), dtype)), bounded
+    return episode.Level(observe=observe, act=act), _Landed(x0, jnp.zeros((), dtype)), bounded
 
 
 class SoftLanding(NamedTuple):

@@ -196,7 +196,7 @@ def robust_header(cfg: Any, table: pd.DataFrame, train_seeds: Any, wall_s: float
             f"- command: `{command}`\n"
             f"- date: {datetime.datetime.now(datetime.UTC).strftime('%Y-%m-%d %H:%M UTC')}; commit {_commit()}\n"
             f"- machine: {m['cpu']}, {m['cores']} cores, {m['devices']}; jax {jax.__version__}; "
-            f"wall {wall_s:.0f} s (compiles included)\n"
+            f"wall {wall_s:.0f} s to this table, compiles included\n"
             f"- objective: {risk_text} over training seeds {int(train_seeds[0])}..{int(train_seeds[-1])} "
             f"(schedule {o.segment_time:g} s per set-point, dt {o.dt:g} s, augment {o.augment})\n"
             f"- re-evaluation: event rollout at dt {cfg.eval.dt:g} s, timeout {cfg.eval.timeout:g} s per set-point, "
