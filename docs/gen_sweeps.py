@@ -556,7 +556,14 @@ TUNE_DESCRIPTIONS: dict[str, str] = {
     "sampling.n": "Draws of the random axes, each met by every grid point (0: no random axes).",
     "sampling.method": "How the random axes are drawn: `uniform`, `sobol` or `lhs`.",
     "objective.risk": "Over the Monte Carlo seeds of a plant: `mean`, `mean_cvar` (mean + cvar_weight "
-                      "CVaR) or `cvar`.",
+                      "CVaR), `cvar`, or `landing`: the soft probability of failing `[criterion]` "
+                      "([tuning for landing](#tuning-for-landing)).",
+    "objective.landing_temperature": "Relative width of the soft indicators of the landing probability "
+                                     "(smaller: closer to the hard criterion, flatter gradient).",
+    "objective.tracking_weight": "With `landing`: weight of the tracking objective added per seed.",
+    ".criterion": "Limits of a successful landing, as in envelope configs; the fresh re-evaluation "
+                  "judges every design by them, `risk = \"landing\"` tunes for them "
+                  "([tuning for landing](#tuning-for-landing)); omitted: landing = completing.",
     "objective.cvar_alpha": "CVaR level: the mean of the worst 1 - alpha of the seeds.",
     "objective.cvar_weight": "Weight of the CVaR in `mean_cvar`.",
     "objective.augment": "Controller additions flown in the environment (base-motion compensation, "

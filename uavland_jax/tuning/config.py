@@ -88,7 +88,7 @@ table, `envelope.config`; the fresh re-evaluation judges every design by it)::
 
     [objective]
     risk = "landing"
-    landing_temperature = 0.1       # relative width of the soft indicators (0: the hard criterion)
+    landing_temperature = 0.1       # relative width of the soft indicators (-> 0: the hard criterion)
     tracking_weight = 0.0           # + this times the tracking objective per seed
     [criterion]
     max_tilt_deg = 10.0             # deg; max_path_dev [m], max_torque_frac, max_sat_time [s],
