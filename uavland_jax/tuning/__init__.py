@@ -30,7 +30,6 @@ from uavland_jax.tuning.risk import RISKS, cvar, risk
 from uavland_jax.tuning.robust import (
     format_robust,
     fresh_objective,
-    fresh_rollouts,
     judged_rollouts,
     paired_difference,
     robust_evaluation,
@@ -54,7 +53,7 @@ from uavland_jax.tuning.tuner import STRATEGIES, IterLog, Tuner, TunerSettings, 
 
 __all__ = [
     "Landing", "SoftLanding", "judged_rollouts", "paired_difference", "soft_landing", "soft_success_of",
-    "summarize_judged", "RISKS", "GridResult", "cvar", "format_robust", "fresh_objective", "fresh_rollouts",
+    "summarize_judged", "RISKS", "GridResult", "cvar", "format_robust", "fresh_objective",
     "grid_values", "risk",
     "robust_evaluation", "seed_ranges", "smooth_rollout_env", "space_points", "tune_grid", "tune_grid_config",
     "METRICS", "PAPER_LAYOUT", "SAMPLERS", "STRATEGIES", "Bounds", "ConfigError", "Evaluation", "IterLog",

@@ -34,9 +34,8 @@ from uavland_jax.controllers import design
 from uavland_jax.envelope.criterion import REASON_NAMES, Criterion
 from uavland_jax.envelope.levels import evaluate_seeds
 from uavland_jax.envelope.stats import clopper_pearson, newcombe_paired, wilson
-from uavland_jax.environment.hinge_level import ObserverGains, rollout_env_jit
 from uavland_jax.results import cell, markdown_table
-from uavland_jax.rollout import Sim, Status, _resolve, metrics_table
+from uavland_jax.rollout import Sim, Status
 from uavland_jax.tuning.objective import Problem, evaluate
 from uavland_jax.tuning.risk import cvar
 
@@ -64,48 +63,12 @@ def fresh_objective(problem: Problem, theta: dict, design_plant: Any, flown: Any
             "fresh_cvar": float(cvar(jnp.asarray(per_seed), problem.cvar_alpha)), "fresh_soft_landing": soft}
 
 
-def fresh_rollouts(plant: Any, controller: str, model: str, poles: dict, scenario: Any, env: Any, seeds: jax.Array,
-                   dt: float = 1e-3, augment: Any = None) -> pd.DataFrame:
-    """The event-based rollout in the environment (`rollout_env`) of one pole set, once per seed,
-    the seeds vmapped: one row per seed (seed, status_name, t_complete, max_path_dev, peak_tilt, ...,
-    sat_torque: the mean over the three axes of the fraction of time saturated)."""
-    from uavland_jax.environment.hinge_level import Augment
-
-    augment = Augment() if augment is None else augment
-    K = design(plant, controller, {ax: jnp.asarray(p) for ax, p in poles.items()}, model).K
-    sim = _resolve(Sim(dt=dt, record=False), scenario)
-    obs = ObserverGains.default()
-    _, m = jax.vmap(lambda s: rollout_env_jit(plant, K, scenario, controller, env.replace(seed=s), sim, augment,
-                                              obs))(jnp.asarray(seeds, jnp.int32))
-    frame = pd.DataFrame(metrics_table(m.base))
-    frame.insert(0, "seed", np.asarray(seeds))
-    frame["sat_torque"] = np.mean(np.asarray(m.sat_torque), axis=-1)
-    return frame
-
-
-def summarize_rollouts(frame: pd.DataFrame, alpha: float, horizon: float) -> dict[str, float]:
-    """Over the seeds of `fresh_rollouts`: success fraction (status completed), mean and CVaR_alpha
-    of t_complete [s] (a run that does not complete counts as `horizon`, the scenario's S x
-    timeout: it did not land within it) and of max_path_dev [m], mean peak_tilt [deg], mean
-    sat_torque."""
-    done = frame["status"].to_numpy() == int(Status.COMPLETED)
-    t = np.where(done, frame["t_complete"].to_numpy(float), horizon)
-    dev = frame["max_path_dev"].to_numpy(float)
-    dev = np.where(np.isfinite(dev), dev, np.inf)
-    c = lambda x: float(cvar(jnp.asarray(x), alpha)) if np.all(np.isfinite(x)) else float("inf")  # noqa: E731
-    return {"success": float(np.mean(done)), "t_complete_mean": float(np.mean(t)), "t_complete_cvar": c(t),
-            "max_path_dev_mean": float(np.mean(dev)), "max_path_dev_cvar": c(dev),
-            "peak_tilt_mean": float(np.nanmean(frame["peak_tilt"].to_numpy(float))),
-            "sat_torque_mean": float(np.mean(frame["sat_torque"].to_numpy(float)))}
-
-
 def judged_rollouts(plant: Any, controller: str, model: str, poles: dict, scenario: Any, env: Any, seeds: jax.Array,
                     criterion: Criterion, dt: float = 1e-3, augment: Any = None) -> pd.DataFrame:
     """The event-based rollout in the environment of one pole set once per seed, judged by the hard
     landing criterion (`envelope.levels.evaluate_seeds`, the seeds vmapped): one row per seed
     (seed, success, reason, reason_name, status, t_complete, the criterion's metrics, ...)."""
     from uavland_jax.environment.hinge_level import Augment
-    from uavland_jax.rollout import Sim
 
     augment = Augment() if augment is None else augment
     K = design(plant, controller, {ax: jnp.asarray(p) for ax, p in poles.items()}, model).K
@@ -243,5 +206,5 @@ def robust_evaluation(cfg: Any, problem: Problem, plant: Any, flown: Any, scenar
     return pd.DataFrame(rows), pd.concat(frames.values(), ignore_index=True)
 
 
-__all__ = ["format_robust", "fresh_objective", "fresh_rollouts", "judged_rollouts", "paired_difference",
-           "robust_evaluation", "robust_header", "seed_ranges", "summarize_judged", "summarize_rollouts"]
+__all__ = ["format_robust", "fresh_objective", "judged_rollouts", "paired_difference", "robust_evaluation",
+           "robust_header", "seed_ranges", "summarize_judged"]
