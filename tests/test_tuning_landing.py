@@ -127,3 +127,32 @@ def test_kept_landing_config():
     problem = cfg.problem()
     assert problem.risk == "landing" and problem.landing.limits == (25.0, 0.1, 1.5, 0.2, 0.5)
     assert float(np.asarray(cfg.build_criterion().max_tilt_deg)) == 25.0
+
+
+def test_fresh_seed_summary_counts_and_intervals():
+    """The fresh-seed row of a design from per-seed verdicts: landed k/n and its intervals are the
+    direct count's (`envelope.stats`), the paired 2x2 table is the direct count of the two designs'
+    outcomes on the same seeds, and the most frequent first failure is named."""
+    import pandas as pd
+
+    from uavland_jax.envelope.stats import clopper_pearson, newcombe_paired, wilson
+    from uavland_jax.tuning import paired_difference, summarize_judged
+
+    ok = np.array([1, 1, 0, 0, 1, 0, 1, 0, 0, 0], bool)
+    frame = pd.DataFrame({"success": ok, "status": np.where(ok | (np.arange(10) < 6), 0, 1),
+                          "t_complete": np.linspace(6.0, 7.0, 10), "max_path_dev": np.full(10, 0.02),
+                          "peak_tilt": np.linspace(10.0, 40.0, 10), "sat_time": np.zeros(10),
+                          "reason_name": ["ok", "ok", "tilt", "tilt", "ok", "saturation_time", "ok", "tilt",
+                                          "saturation_time", "tilt"]})
+    row = summarize_judged(frame, alpha=0.5, horizon=40.0)
+    assert (row["landed"], row["n"]) == (4, 10)
+    np.testing.assert_allclose([row["wilson_lo"], row["wilson_hi"]], np.ravel(wilson(4, 10)), rtol=1e-15)
+    np.testing.assert_allclose([row["cp_lo"], row["cp_hi"]], np.ravel(clopper_pearson(4, 10)), rtol=1e-15)
+    assert row["dominant_reason"] == "tilt"  # 4 of the 6 failures, against 2
+    ref = np.array([1, 0, 0, 1, 1, 0, 0, 0, 1, 0], bool)
+    d = paired_difference(ok, ref)
+    a, b, c, dd = 2, 2, 2, 4  # both: seeds 0, 4; only ok: 1, 6; only ref: 3, 8; neither: the other four
+    assert (d["only_design"], d["only_paper"]) == (b, c)
+    D, lo, hi = newcombe_paired(a, b, c, dd)
+    np.testing.assert_allclose([d["diff_vs_paper"], d["diff_lo"], d["diff_hi"]], [D, lo, hi], rtol=1e-15)
+    assert d["diff_vs_paper"] == 0.0 and d["diff_lo"] < 0 < d["diff_hi"]
