@@ -101,7 +101,8 @@ def machine() -> dict[str, str]:
             "platform": devs[0].platform}
 
 
-def _commit() -> str:
+def source_commit() -> str:
+    """The short git commit of this package's checkout (`+uncommitted changes` where it differs), or "unknown"."""
     try:
         here = Path(__file__).resolve().parent
         out = subprocess.run(["git", "-C", str(here), "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
@@ -120,7 +121,7 @@ def run_envelope(cfg: EnvelopeConfig, out: str | Path, base_dir: str | Path = ".
     """Run the study of `cfg` and write its files into `out` (module docstring); return the manifest."""
     log = log or (lambda s: None)
     t0 = time.perf_counter()
-    commit = _commit()  # of the code that computes, before anything else can change the checkout
+    commit = source_commit()  # of the code that computes, before anything else can change the checkout
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     plant = Plant.ardrone() if plant is None else plant

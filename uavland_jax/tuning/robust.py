@@ -145,7 +145,7 @@ def robust_header(cfg: Any, table: pd.DataFrame, train_seeds: Any, wall_s: float
     from pathlib import Path
 
     from uavland_jax.envelope.criterion import LIMIT_FIELDS
-    from uavland_jax.envelope.runner import _commit, machine
+    from uavland_jax.envelope.runner import machine, source_commit
 
     m = machine()
     command = " ".join([Path(sys.argv[0]).name, *sys.argv[1:]]) if command is None else command
@@ -157,7 +157,7 @@ def robust_header(cfg: Any, table: pd.DataFrame, train_seeds: Any, wall_s: float
                  "cvar": f"CVaR_{o.cvar_alpha:g}", "mean": "mean"}[o.risk]
     return (f"# {cfg.name}: tuned vs paper vs random search on fresh seeds\n\n"
             f"- command: `{command}`\n"
-            f"- date: {datetime.datetime.now(datetime.UTC).strftime('%Y-%m-%d %H:%M UTC')}; commit {_commit()}\n"
+            f"- date: {datetime.datetime.now(datetime.UTC).strftime('%Y-%m-%d %H:%M UTC')}; commit {source_commit()}\n"
             f"- machine: {m['cpu']}, {m['cores']} cores, {m['devices']}; jax {jax.__version__}; "
             f"wall {wall_s:.0f} s to this table, compiles included\n"
             f"- objective: {risk_text} over training seeds {int(train_seeds[0])}..{int(train_seeds[-1])} "
