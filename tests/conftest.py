@@ -7,6 +7,20 @@ os.environ.setdefault("JAX_ENABLE_X64", "1")
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 # in-process CLI tests must not turn on the persistent compilation cache for the whole worker
 os.environ["UAVLAND_COMPILE_CACHE"] = "off"
+# Test-only code generation: XLA's CPU backend with its legacy (LLVM IR) fusion emitters instead of
+# the newer MLIR fusion emitters. Most of the suite's time is XLA compiling distinct programs; the
+# legacy emitters compile them in about half the CPU time (test_rollout.py: 89-97 s -> 54 s of CPU on a
+# 2-core x86 CPU, jax 0.10.2) and run them no slower. Both emitters generate IEEE float64 code with
+# fast-math off (XLA's CPU default, not changed here); they may differ in the order of a fused
+# reduction and in the polynomial of an elementwise function (exp, tanh, ...), i.e. in the last bits
+# (measured: at most 3e-12 relative on 20 s paper rollouts of all three controllers), far below every
+# tolerance in the suite. Checks of bit-equality compare two programs compiled the same way.
+# Set UAVLAND_TEST_CODEGEN=default to run the suite with XLA's default code generation.
+TEST_XLA_FLAG = "--xla_cpu_use_fusion_emitters=false"
+if os.environ.get("UAVLAND_TEST_CODEGEN", "").strip().lower() != "default":
+    _flags = os.environ.get("XLA_FLAGS", "")
+    if TEST_XLA_FLAG.split("=")[0] not in _flags:
+        os.environ["XLA_FLAGS"] = f"{_flags} {TEST_XLA_FLAG}".strip()
 
 from hypothesis import HealthCheck, settings  # noqa: E402
 
