@@ -30,6 +30,26 @@ import uavland_jax  # noqa: E402
 # starts), whatever the import did
 uavland_jax.configure()
 
+# Test-only: JAX's persistent compilation cache in a fresh folder of this process (removed at exit),
+# every program kept. Many tests trace the same program again through a new jit (a design, a sweep
+# chunk at the same sizes); jit's in-memory cache is keyed by the function object and misses those,
+# the persistent cache is keyed by the program and serves them without compiling: the executable is
+# the one compiled before, so results are bit-identical (test_sweep_summary.py: 141 s -> 78 s of
+# CPU). One folder per process: two pytest-xdist workers never share a folder (JAX writes its
+# entries unlocked). UAVLAND_TEST_CACHE=off compiles everything afresh.
+if os.environ.get("UAVLAND_TEST_CACHE", "").strip().lower() not in ("0", "off", "false", "no"):
+    import atexit
+    import shutil
+    import tempfile
+
+    import jax
+
+    _cache = tempfile.mkdtemp(prefix="uavland-tests-xla-")
+    atexit.register(shutil.rmtree, _cache, ignore_errors=True)
+    jax.config.update("jax_compilation_cache_dir", _cache)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+
 # Compile time trips hypothesis deadlines; CI must be reproducible.
 settings.register_profile(
     "ci", derandomize=True, deadline=None, max_examples=40,
