@@ -28,7 +28,8 @@ def mp_charpoly(A, B=None, K=None) -> np.ndarray:
         Mk = mp.zeros(n, n)
         for k in range(1, n + 1):
             Mk = M * Mk + c[-1] * mp.eye(n)
-            c.append(-sum((M * Mk)[i, i] for i in range(n)) / k)
+            MMk = M * Mk  # once per k (the trace's generator formed it once per diagonal entry)
+            c.append(-sum(MMk[i, i] for i in range(n)) / k)
         return np.array([float(x) for x in c])
 
 
