@@ -13,8 +13,9 @@ os.environ["UAVLAND_COMPILE_CACHE"] = "off"
 # 2-core x86 CPU, jax 0.10.2) and run them no slower. Both emitters generate IEEE float64 code with
 # fast-math off (XLA's CPU default, not changed here); they may differ in the order of a fused
 # reduction and in the polynomial of an elementwise function (exp, tanh, ...), i.e. in the last bits
-# (measured: at most 3e-12 relative on 20 s paper rollouts of all three controllers), far below every
-# tolerance in the suite. Checks of bit-equality compare two programs compiled the same way.
+# (measured: at most 3e-12 relative on 20 s paper rollouts of all three controllers); the suite's
+# tolerances are set above rounding, and its checks of bit-equality compare two programs compiled the
+# same way.
 # Set UAVLAND_TEST_CODEGEN=default to run the suite with XLA's default code generation.
 TEST_XLA_FLAG = "--xla_cpu_use_fusion_emitters=false"
 if os.environ.get("UAVLAND_TEST_CODEGEN", "").strip().lower() != "default":
