@@ -7,6 +7,21 @@ os.environ.setdefault("JAX_ENABLE_X64", "1")
 os.environ.setdefault("JAX_PLATFORMS", "cpu")
 # in-process CLI tests must not turn on the persistent compilation cache for the whole worker
 os.environ["UAVLAND_COMPILE_CACHE"] = "off"
+# Test-only code generation: XLA's CPU backend with its legacy (LLVM IR) fusion emitters instead of
+# the newer MLIR fusion emitters. Most of the suite's time is XLA compiling distinct programs; the
+# legacy emitters compile them in about half the CPU time (test_rollout.py: 89-97 s -> 54 s of CPU on a
+# 2-core x86 CPU, jax 0.10.2) and run them no slower. Both emitters generate IEEE float64 code with
+# fast-math off (XLA's CPU default, not changed here); they may differ in the order of a fused
+# reduction and in the polynomial of an elementwise function (exp, tanh, ...), i.e. in the last bits
+# (measured: at most 3e-12 relative on 20 s paper rollouts of all three controllers); the suite's
+# tolerances are set above rounding, and its checks of bit-equality compare two programs compiled the
+# same way.
+# Set UAVLAND_TEST_CODEGEN=default to run the suite with XLA's default code generation.
+TEST_XLA_FLAG = "--xla_cpu_use_fusion_emitters=false"
+if os.environ.get("UAVLAND_TEST_CODEGEN", "").strip().lower() != "default":
+    _flags = os.environ.get("XLA_FLAGS", "")
+    if TEST_XLA_FLAG.split("=")[0] not in _flags:
+        os.environ["XLA_FLAGS"] = f"{_flags} {TEST_XLA_FLAG}".strip()
 
 from hypothesis import HealthCheck, settings  # noqa: E402
 
@@ -15,6 +30,26 @@ import uavland_jax  # noqa: E402
 # float64 and the XLA CPU flag (uavland_jax/runtime.py; the flag counts before any backend
 # starts), whatever the import did
 uavland_jax.configure()
+
+# Test-only: JAX's persistent compilation cache in a fresh folder of this process (removed at exit),
+# every program kept. Many tests trace the same program again through a new jit (a design, a sweep
+# chunk at the same sizes); jit's in-memory cache is keyed by the function object and misses those,
+# the persistent cache is keyed by the program and serves them without compiling: the executable is
+# the one compiled before, so results are bit-identical (test_sweep_summary.py: 141 s -> 78 s of
+# CPU). One folder per process: two pytest-xdist workers never share a folder (JAX writes its
+# entries unlocked). UAVLAND_TEST_CACHE=off compiles everything afresh.
+if os.environ.get("UAVLAND_TEST_CACHE", "").strip().lower() not in ("0", "off", "false", "no"):
+    import atexit
+    import shutil
+    import tempfile
+
+    import jax
+
+    _cache = tempfile.mkdtemp(prefix="uavland-tests-xla-")
+    atexit.register(shutil.rmtree, _cache, ignore_errors=True)
+    jax.config.update("jax_compilation_cache_dir", _cache)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
 # Compile time trips hypothesis deadlines; CI must be reproducible.
 settings.register_profile(
