@@ -141,7 +141,10 @@ def test_the_same_seed_gives_the_same_disturbance_to_every_controller():
 
     (ref, p_ref), (other, _) = series("model_free", Augment())
     (got, p), _ = series("decoupling", Augment(base_compensation=True, observer=True))
-    np.testing.assert_array_equal(got, ref)  # bit for bit: the same arithmetic on the same inputs
+    # the same arithmetic on the same inputs, in two programs that XLA fuses differently (one
+    # controller's loop is larger): equal to rounding, 1e-12 of the signal's scale, where another
+    # seed differs by more than 1e-3
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)))
     assert not np.array_equal(p, p_ref)  # while the UAVs themselves move differently
     assert np.max(np.abs(other - ref)) > 1e-3
 
