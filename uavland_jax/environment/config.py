@@ -274,13 +274,21 @@ def _keys(loc: tuple[Any, ...]) -> list[str]:
     return sorted(getattr(model, "model_fields", {}))
 
 
-def load_config(path: str | Path) -> EnvironmentConfig:
-    """Read a TOML file holding an `[environment]` table and validate it."""
+def read_table(path: str | Path, where: str | None = None) -> dict[str, Any]:
+    """The raw `[environment]` table of a TOML file holding only that table (not validated);
+    ValueError naming `where` (default: the path) otherwise, ConfigError if it cannot be read."""
     path = Path(path)
     data = read_toml(path, "environment file")
     if set(data) != {"environment"}:
-        raise ValueError(f"{path}: expected one top-level table [environment], found {sorted(data)}")
-    return parse(data["environment"], source=f"{path.name}: environment")
+        raise ValueError(f"{path if where is None else where}: expected one top-level table [environment], "
+                         f"found {sorted(data)}")
+    return data["environment"]
+
+
+def load_config(path: str | Path) -> EnvironmentConfig:
+    """Read a TOML file holding an `[environment]` table and validate it."""
+    path = Path(path)
+    return parse(read_table(path), source=f"{path.name}: environment")
 
 
 def load_environment(path: str | Path, dt: float = 1e-3, m: float = 0.48, g: float = 9.81) -> Environment:
@@ -289,4 +297,4 @@ def load_environment(path: str | Path, dt: float = 1e-3, m: float = 0.48, g: flo
     return load_config(path).build(dt=dt, base_dir=path.parent, m=m, g=g)
 
 
-__all__ = ["EnvironmentConfig", "load_config", "load_environment", "parse"]
+__all__ = ["EnvironmentConfig", "load_config", "load_environment", "parse", "read_table"]

@@ -517,18 +517,12 @@ class EnvironmentTable(_Model):
         if file is not None:
             from pathlib import Path
 
-            from uavland_jax.tomlfile import read_toml
-
             if not isinstance(file, str):
                 raise ValueError(f"file: expected the name of an environment TOML file, found {file!r}")
             path = Path(file) if Path(file).is_absolute() else Path(base_dir) / file
             if not path.exists():
                 raise ValueError(f"file: expected an existing environment file, found {str(path)!r}")
-            data = read_toml(path, "environment file")
-            if set(data) != {"environment"}:
-                raise ValueError(f"file {str(path)!r}: expected one top-level table [environment], "
-                                 f"found {sorted(data)}")
-            table = data["environment"]
+            table = env_config.read_table(path, f"file {str(path)!r}")
             base_dir = str(path.parent)  # a recorded deck is read relative to the environment file
         fixed, axes = _env_split(_env_merge(table, inline))
         return {**head, "base_dir": base_dir, "table": fixed, "axes": axes}

@@ -301,11 +301,7 @@ class EnvironmentTable(_Model):
         if head.get("file") is not None:
             path = Path(head["file"])
             path = path if path.is_absolute() else Path(base_dir) / path
-            data = read_toml(path, "environment file")
-            if set(data) != {"environment"}:
-                raise ValueError(f"environment.file {str(path)!r}: expected one top-level table [environment], "
-                                 f"found {sorted(data)}")
-            table = data["environment"]
+            table = env_config.read_table(path, f"environment.file {str(path)!r}")
             head["base_dir"] = str(path.parent)
         table, axes = _env_axes(_deep_merge(table, raw))
         env_config.parse(table, source="environment")  # unknown keys, ranges, a missing deck kind
