@@ -468,11 +468,11 @@ def _env_split(table: dict[str, Any], prefix: str = "") -> tuple[dict[str, Any],
     return fixed, axes
 
 
-def _env_set(table: dict[str, Any], path: str, value: Any) -> dict[str, Any]:
+def set_path(table: dict[str, Any], path: str, value: Any) -> dict[str, Any]:
     """A copy of the nested table with `path` (dotted) set to value."""
     head, _, rest = path.partition(".")
     out = dict(table)
-    out[head] = _env_set(dict(out.get(head) or {}), rest, value) if rest else value
+    out[head] = set_path(dict(out.get(head) or {}), rest, value) if rest else value
     return out
 
 
@@ -573,7 +573,7 @@ class EnvironmentTable(_Model):
         values = {**self.first(), **(point or {})}
         table = self.table
         for path, v in values.items():
-            table = _env_set(table, path, int(round(v)) if path == "sensing.latency" else float(v))
+            table = set_path(table, path, int(round(v)) if path == "sensing.latency" else float(v))
         return env_config.parse(table, source="environment")
 
     def columns(self) -> dict[str, str]:
@@ -585,7 +585,7 @@ class EnvironmentTable(_Model):
         environment table with the axes' specs in place (the file's content, not its name)."""
         table = self.table
         for path, spec in self.axes.items():
-            table = _env_set(table, path, _spec_data(spec.model_dump(mode="json")))
+            table = set_path(table, path, _spec_data(spec.model_dump(mode="json")))
         return {"seeds": self.seeds, "augment": self.augment, "base_dir": self.base_dir, **table}
 
 

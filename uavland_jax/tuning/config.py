@@ -114,7 +114,7 @@ from uavland_jax.environment import config as env_config
 from uavland_jax.environment.hinge_level import AUGMENTS, Augment
 from uavland_jax.errors import ConfigError
 from uavland_jax.plant import field_names
-from uavland_jax.sweep.config import METHODS, SPEC_KINDS, Linspace, Logspace, LogUniform, Uniform, Values
+from uavland_jax.sweep.config import METHODS, SPEC_KINDS, Linspace, Logspace, LogUniform, Uniform, Values, set_path
 from uavland_jax.tomlfile import read_toml
 from uavland_jax.tuning.objective import METRICS, Problem, Scales, Schedule, Weights
 from uavland_jax.tuning.parametrize import Bounds, Parametrization
@@ -172,14 +172,6 @@ def _deep_merge(base: dict, over: dict) -> dict:
     for k, v in over.items():
         out[k] = _deep_merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) and not _is_axis(v) \
             else v
-    return out
-
-
-def _set_path(table: dict, path: str, value: float) -> dict:
-    """A copy of the nested table with the dotted `path` set to `value`."""
-    head, _, rest = path.partition(".")
-    out = dict(table)
-    out[head] = _set_path(table[head], rest, value) if rest else value
     return out
 
 
@@ -311,7 +303,7 @@ class EnvironmentTable(_Model):
         """The environment config at one point of the swept fields (default: their first values)."""
         table = self.table
         for path, v in (point or {}).items():
-            table = _set_path(table, path, float(v))
+            table = set_path(table, path, float(v))
         return env_config.parse(table, source="environment")
 
 
