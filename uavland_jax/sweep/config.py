@@ -452,16 +452,23 @@ def env_column(path: str) -> str:
     return ENV_PREFIX + path.replace(".", "_")
 
 
-def _env_split(table: dict[str, Any], prefix: str = "") -> tuple[dict[str, Any], dict[str, Any]]:
-    """The table with every sweep spec (a table holding one of `SPEC_KINDS`) taken out, and those
-    specs by dotted path. Lists are not entered (their entries are not axes)."""
+def is_spec(raw: Any, kinds: tuple[str, ...] = SPEC_KINDS) -> bool:
+    """Whether a config value is a sweep spec: a table holding one of `kinds`."""
+    return isinstance(raw, dict) and any(kind in raw for kind in kinds)
+
+
+def split_specs(table: dict[str, Any], kinds: tuple[str, ...] = SPEC_KINDS,
+                prefix: str = "") -> tuple[dict[str, Any], dict[str, Any]]:
+    """The nested table with every spec of `kinds` (`is_spec`) taken out, and those specs by dotted
+    path. Lists are not entered (their entries are not axes). The one splitter of an
+    [environment] table, for the sweep's axes and tuning's."""
     fixed, axes = {}, {}
     for k, v in table.items():
         path = f"{prefix}{k}"
-        if isinstance(v, dict) and any(kind in v for kind in SPEC_KINDS):
+        if is_spec(v, kinds):
             axes[path] = v
         elif isinstance(v, dict):
-            fixed[k], sub = _env_split(v, f"{path}.")
+            fixed[k], sub = split_specs(v, kinds, f"{path}.")
             axes.update(sub)
         else:
             fixed[k] = v
@@ -476,12 +483,14 @@ def set_path(table: dict[str, Any], path: str, value: Any) -> dict[str, Any]:
     return out
 
 
-def _env_merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
-    """`over` merged into `base` table by table (a sweep spec replaces what it overrides)."""
+def merge_tables(base: dict[str, Any], over: dict[str, Any], kinds: tuple[str, ...] = SPEC_KINDS) -> dict[str, Any]:
+    """`over` merged into the nested `base` table by table (a spec of `kinds`, like any value that
+    is not a table, replaces what it overrides). The one merge of an [environment] file with its
+    inline keys, for the sweep and tuning."""
     out = dict(base)
     for k, v in over.items():
-        if isinstance(v, dict) and isinstance(out.get(k), dict) and not any(kind in v for kind in SPEC_KINDS):
-            out[k] = _env_merge(out[k], v)
+        if isinstance(v, dict) and isinstance(out.get(k), dict) and not is_spec(v, kinds):
+            out[k] = merge_tables(out[k], v, kinds)
         else:
             out[k] = v
     return out
@@ -524,7 +533,7 @@ class EnvironmentTable(_Model):
                 raise ValueError(f"file: expected an existing environment file, found {str(path)!r}")
             table = env_config.read_table(path, f"file {str(path)!r}")
             base_dir = str(path.parent)  # a recorded deck is read relative to the environment file
-        fixed, axes = _env_split(_env_merge(table, inline))
+        fixed, axes = split_specs(merge_tables(table, inline))
         return {**head, "base_dir": base_dir, "table": fixed, "axes": axes}
 
     @model_validator(mode="after")

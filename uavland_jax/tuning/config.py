@@ -114,7 +114,19 @@ from uavland_jax.environment import config as env_config
 from uavland_jax.environment.hinge_level import AUGMENTS, Augment
 from uavland_jax.errors import ConfigError
 from uavland_jax.plant import field_names
-from uavland_jax.sweep.config import METHODS, SPEC_KINDS, Linspace, Logspace, LogUniform, Uniform, Values, set_path
+from uavland_jax.sweep.config import (
+    METHODS,
+    SPEC_KINDS,
+    Linspace,
+    Logspace,
+    LogUniform,
+    Uniform,
+    Values,
+    is_spec,
+    merge_tables,
+    set_path,
+    split_specs,
+)
 from uavland_jax.tomlfile import read_toml
 from uavland_jax.tuning.objective import METRICS, Problem, Scales, Schedule, Weights
 from uavland_jax.tuning.parametrize import Bounds, Parametrization
@@ -146,33 +158,19 @@ def _axis_spec(raw: Any, where: str) -> Any:
 
 
 def _is_axis(raw: Any) -> bool:
-    return isinstance(raw, dict) and any(k in AXIS_KINDS for k in raw)
+    return is_spec(raw, AXIS_KINDS)
 
 
-def _env_axes(table: dict, prefix: str = "") -> tuple[dict, dict[str, Any]]:
-    """The environment table with each swept value replaced by its first point, and the swept specs
-    by dotted path (tables only; values inside lists, such as gusts, are not swept)."""
-    out, axes = {}, {}
-    for k, v in table.items():
-        path = f"{prefix}{k}"
-        if _is_axis(v):
-            spec = _axis_spec(v, f"environment.{path}")
-            axes[path] = spec
-            out[k] = float(spec.points()[0]) if hasattr(spec, "points") else float(spec.bounds[0])
-        elif isinstance(v, dict):
-            out[k], sub = _env_axes(v, f"{path}.")
-            axes.update(sub)
-        else:
-            out[k] = v
-    return out, axes
-
-
-def _deep_merge(base: dict, over: dict) -> dict:
-    out = dict(base)
-    for k, v in over.items():
-        out[k] = _deep_merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) and not _is_axis(v) \
-            else v
-    return out
+def _env_axes(table: dict) -> tuple[dict, dict[str, Any]]:
+    """The environment table with each swept value replaced by its first point (its lower bound for
+    a random axis), and the swept specs by dotted path (tables only; values inside lists, such as
+    gusts, are not swept)."""
+    fixed, raw = split_specs(table, AXIS_KINDS)
+    axes = {}
+    for path, v in raw.items():
+        spec = axes[path] = _axis_spec(v, f"environment.{path}")
+        fixed = set_path(fixed, path, float(spec.points()[0]) if hasattr(spec, "points") else float(spec.bounds[0]))
+    return fixed, axes
 
 
 class _Model(BaseModel):
@@ -295,7 +293,7 @@ class EnvironmentTable(_Model):
             path = path if path.is_absolute() else Path(base_dir) / path
             table = env_config.read_table(path, f"environment.file {str(path)!r}")
             head["base_dir"] = str(path.parent)
-        table, axes = _env_axes(_deep_merge(table, raw))
+        table, axes = _env_axes(merge_tables(table, raw, AXIS_KINDS))
         env_config.parse(table, source="environment")  # unknown keys, ranges, a missing deck kind
         return {**head, "table": table, "axes": axes}
 
