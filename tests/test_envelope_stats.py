@@ -4,6 +4,7 @@ the on-device cell summary against a direct count, and the first broken limit on
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pandas as pd
 import pytest
 from scipy.stats import beta, norm
 
@@ -149,3 +150,16 @@ def test_criterion_rejects_bad_limits():
     with pytest.raises(ValueError, match="expected fields among"):
         Criterion.create(tilt=1.0)
     assert len(LIMIT_METRICS) == 5
+
+
+def test_the_finding_names_every_case_that_ties_for_the_largest_envelope():
+    from uavland_jax.report.envelope import finding
+
+    def table(counts):
+        return pd.DataFrame({"case": [f"c{i}" for i in range(len(counts))], "success": [0.5] * len(counts),
+                             "cells p>=0.8": [f"{k} / 4" for k in counts]})
+
+    assert finding(table([1, 3, 2]), 0.8).startswith("largest envelope at p >= 0.8: c1 (3 / 4 cells);")
+    assert finding(table([3, 1, 3]), 0.8).startswith("largest envelope at p >= 0.8, tied: c0, c2 (3 / 4 cells each);")
+    assert finding(table([2, 2]), 0.8).startswith("every case has the same number of cells at p >= 0.8 (2 / 4);")
+    assert "c1 50 % (2 / 4 cells)" in finding(table([2, 2]), 0.8)

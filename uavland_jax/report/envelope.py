@@ -52,14 +52,21 @@ def compare_table(compare: pd.DataFrame) -> pd.DataFrame:
 
 
 def finding(table: pd.DataFrame, level: float) -> str:
-    """One line: the case with the most cells at p >= level and the pooled success of each case."""
+    """One line: the case(s) with the most cells at p >= level (every case that ties for the most is
+    named) and the pooled success of each case."""
     if table.empty:
         return ""
     col = f"cells p>={level:g}"
-    count = table[col].str.split(" / ").str[0].astype(int)
-    best = table.iloc[int(np.argmax(count.to_numpy()))]
+    count = table[col].str.split(" / ").str[0].astype(int).to_numpy()
+    top = table[count == count.max()]
+    if len(top) == len(table) and len(table) > 1:
+        head = f"every case has the same number of cells at p >= {level:g} ({top.iloc[0][col]})"
+    elif len(top) > 1:
+        head = f"largest envelope at p >= {level:g}, tied: {', '.join(top['case'])} ({top.iloc[0][col]} cells each)"
+    else:
+        head = f"largest envelope at p >= {level:g}: {top.iloc[0]['case']} ({top.iloc[0][col]} cells)"
     parts = "; ".join(f"{r['case']} {100 * r['success']:.0f} % ({r[col]} cells)" for _, r in table.iterrows())
-    return f"largest envelope at p >= {level:g}: {best['case']} ({best[col]} cells); pooled success: {parts}"
+    return f"{head}; pooled success: {parts}"
 
 
 def write_envelope_report(path: str | Path, out: str | Path, dpi: int = PNG_DPI,
