@@ -40,9 +40,9 @@ for name in $TUNES; do
     cp "results/tune/$name/$f" "reports/tune/$name/$f"
   done
 done
-# Operability envelopes (`uavland envelope`; about 7 and 17 min on a shared 2-core x86 CPU). The
+# Operability envelopes (`uavland envelope`; about 7, 17 and 33 min on a shared 2-core x86 CPU). The
 # kept pages also hold the study's manifest.json, cells.parquet and compare.parquet.
-for name in ${ENVELOPES:-"envelope_sea envelope_wind"}; do
+for name in ${ENVELOPES:-"envelope_sea envelope_wind envelope_sea_mjx"}; do
   [ -f "results/$name/manifest.json" ] || $UAVLAND envelope "sweeps/$name.toml" --out "results/$name" --no-report
   $UAVLAND envelope --report-only --out "results/$name" --report "reports/$name" --force
   cp "results/$name/manifest.json" "results/$name/cells.parquet" "results/$name/compare.parquet" "reports/$name/"
