@@ -616,10 +616,13 @@ def joint_status(start: jax.Array, excess: jax.Array) -> jax.Array:
 
 @functools.lru_cache(maxsize=8)
 def _compiled(dt_sim: float, dtype: str, n_ticks: int, record: bool, batch: str, moving_base: bool,
-              observer: bool):
+              observer: bool, per_design: bool = False):
     """The jitted batch f(plant, outer, comp, env, arm, observer_gains, mv, tol, timeout): plant,
-    outer, comp and env carry the batch axis (the model is closed over)."""
+    outer, comp and env carry the batch axis (the model is closed over); mv, tol and timeout are
+    shared, or, with `per_design`, batched like the plant (the sweep's per-design scenarios,
+    `sweep.levels.mjx_environment`)."""
     _, mx, i, d0, r_pivot = system_env(dt_sim, dtype, moving_base)
+    scen_axis = 0 if per_design else None
 
     def one(plant, outer, comp, env, arm, obs, mv, tol, timeout):
         with jax.default_matmul_precision("highest"):
@@ -628,8 +631,10 @@ def _compiled(dt_sim: float, dtype: str, n_ticks: int, record: bool, batch: str,
 
     def many(plant, outer, comp, env, arm, obs, mv, tol, timeout):
         if batch == "vmap":
-            return jax.vmap(one, in_axes=(0, 0, 0, 0, None, None, None, None, None))(
+            return jax.vmap(one, in_axes=(0, 0, 0, 0, None, None, scen_axis, scen_axis, scen_axis))(
                 plant, outer, comp, env, arm, obs, mv, tol, timeout)
+        if per_design:
+            return jax.lax.map(lambda b: one(*b[:4], arm, obs, *b[4:]), (plant, outer, comp, env, mv, tol, timeout))
         return jax.lax.map(lambda b: one(*b, arm, obs, mv, tol, timeout), (plant, outer, comp, env))
 
     return jax.jit(many)

@@ -672,12 +672,16 @@ class SweepConfig(_Model):
         if e is None:
             return []
         out = []
-        if "hinge" not in self.levels:
-            out.append(f"environment: used by the hinge level, expected levels with 'hinge', found {self.levels}")
-        if "mjx" in self.levels:
-            out.append("environment: the mjx level does not fly a sweep's [environment] (its environment "
-                       "episode is `uavland paper --environment FILE --level mjx`), expected levels without "
-                       f"'mjx', found {self.levels}")
+        if not {"hinge", "mjx"} & set(self.levels):
+            out.append(f"environment: used by the rollout levels, expected levels with 'hinge' or 'mjx', found "
+                       f"{self.levels}")
+        tilted = [k for k, v in self.scenario.items()  # an expression may tilt it
+                  if k in ATTITUDE_PARAMS and (not spec_extremes(v) or any(spec_extremes(v)))]
+        if "mjx" in self.levels and tilted:
+            # `environment.mjx_level` starts the UAV upright on the deck (its initial state is the home posture)
+            out.append(f"environment: the mjx level flies an environment from the upright start, expected no "
+                       f"initial attitude in [scenario] (or 0), found {tilted}; fly it at the hinge level "
+                       f"(levels without 'mjx')")
         taken = set(self.params) | set(self.scenario) | set(field_names())
         for column, path in e.columns().items():
             if column in taken:

@@ -170,14 +170,27 @@ def columns(space: Any, case: Case, params: dict[str, jax.Array], d: Any) -> dic
 
     # one vmap over the B x S rollouts (design-major): measured on the 2-core CPU, its program
     # compiles in ~20 % less time than a vmap over seeds inside a vmap over designs
-    rep = lambda t: jax.tree.map(lambda a: jnp.repeat(a.reshape(B, *a.shape[len(shape):]), S, axis=0), t)  # noqa: E731
+    rep = lambda t: per_seed(t, shape, S)  # noqa: E731
     m = jax.vmap(one)(rep(plant), rep(K), rep(scenario), rep(env), jnp.tile(seed, B))
-    m = jax.tree.map(lambda a: a.reshape(*shape, S, *a.shape[1:]), m)  # `hinge_level.EnvMetrics`, (B, S) in front
-    return aggregate(m)
+    return aggregate(by_seed(m, shape, S))  # `hinge_level.EnvMetrics`, (B, S) in front
 
 
-def aggregate(m: Any) -> dict[str, jax.Array]:
-    """The module table's columns from `hinge_level.EnvMetrics` with (B, S) in front (S seeds)."""
+def per_seed(tree: Any, shape: tuple[int, ...], S: int) -> Any:
+    """Every leaf of `tree` ((*shape, ...) in front, the designs) repeated for S seeds, design-major:
+    (B S, ...) with B = prod(shape), row b S + s the design b at seed s (`seeds(e)[s]`)."""
+    B = int(np.prod(shape))
+    return jax.tree.map(lambda a: jnp.repeat(a.reshape(B, *a.shape[len(shape):]), S, axis=0), tree)
+
+
+def by_seed(tree: Any, shape: tuple[int, ...], S: int) -> Any:
+    """The inverse layout of `per_seed` for results: (B S, ...) leaves to (*shape, S, ...)."""
+    return jax.tree.map(lambda a: a.reshape(*shape, S, *a.shape[1:]), tree)
+
+
+def aggregate(m: Any, extra: dict[str, jax.Array] | None = None) -> dict[str, jax.Array]:
+    """The module table's columns from `hinge_level.EnvMetrics` with (B, S) in front (S seeds), or
+    any metrics with those fields (`mjx_level.EnvMetrics`); `extra`: more per-seed float metrics
+    (B, S), each aggregated like `FLOAT_METRICS` into M and M_worst."""
     base = m.base
     per_seed = {name: getattr(base, name) for name in FLOAT_METRICS if name in episode.Metrics._fields}
     for name in ("sat_thrust", "excess_thrust", "peak_excursion", "peak_wind_force"):
@@ -194,12 +207,14 @@ def aggregate(m: Any) -> dict[str, jax.Array]:
         "t_complete": jnp.nanmean(base.t_complete, axis=-1),
         "t_complete_worst": jnp.max(base.t_complete, axis=-1),
     }
-    for name in FLOAT_METRICS:
+    per_seed.update(extra or {})
+    for name in (*FLOAT_METRICS, *(extra or {})):
         cols[name] = jnp.mean(per_seed[name], axis=-1)
         cols[f"{name}_worst"] = jnp.max(per_seed[name], axis=-1)
     cols["status_code"] = status.from_rollout(worst)
     return cols
 
 
-__all__ = ["FLOAT_METRICS", "LEAVES", "aggregate", "columns", "environments", "seeds", "template"]
+__all__ = ["FLOAT_METRICS", "LEAVES", "aggregate", "by_seed", "columns", "environments", "per_seed", "seeds",
+           "template"]
 

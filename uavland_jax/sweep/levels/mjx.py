@@ -85,11 +85,16 @@ def program(n_ticks: int, dt_sim: float = DT_SIM, dtype: str = DTYPE, batch: str
     `ArmGains`, moves mv (B, S, 3) [m], tol (B,) [m], timeout (B,) [s]. One compilation per
     (n_ticks, dt_sim, dtype, batch, B), shared by every controller.
     """
+    return _Program(int(n_ticks), float(dt_sim), dtype, batch_mode(batch))
+
+
+def batch_mode(batch: str = "auto") -> str:
+    """"vmap" or "map" for `batch` ("auto": "vmap" on a GPU, "map" elsewhere; module docstring)."""
     if batch == "auto":
         batch = "vmap" if jax.default_backend() == "gpu" else "map"
     if batch not in ("vmap", "map"):
         raise ValueError(f"batch: expected 'auto', 'vmap' or 'map', found {batch!r}")
-    return _Program(int(n_ticks), float(dt_sim), dtype, batch)
+    return batch
 
 
 def n_ticks(space: Any) -> int:
@@ -158,14 +163,23 @@ def columns(space: Any, case: Any, params: dict[str, jax.Array], design: Any) ->
       dict of (B,) arrays: the module table's columns and `status_code` (0 or a `sweep.status`
       code `rollout_*`).
     """
+    if space.config.environment is not None:  # Monte Carlo in the environment (`levels.mjx_environment`)
+        from uavland_jax.sweep.levels import mjx_environment
+
+        return mjx_environment.columns(space, case, params, design)
     args, flyable = sweep_inputs(space, case, params, design)
     return metric_columns(program(n_ticks(space))(*args), flyable)
 
 
 def lower(space: Any, case: Any, params: Any, design: Any) -> jax.stages.Lowered:
     """The chunk's MJX program lowered for abstract `params` and `design` (the dry run's memory)."""
+    if space.config.environment is not None:
+        from uavland_jax.sweep.levels import mjx_environment
+
+        return mjx_environment.lower(space, case, params, design)
     args, _ = jax.eval_shape(lambda p, d: sweep_inputs(space, case, p, d), params, design)
     return program(n_ticks(space)).lower(*args)
 
 
-__all__ = ["DT_SIM", "columns", "lower", "metric_columns", "n_ticks", "program", "sweep_inputs"]
+__all__ = ["DT_SIM", "DTYPE", "batch_mode", "columns", "lower", "metric_columns", "n_ticks", "program",
+           "sweep_inputs"]
