@@ -888,12 +888,11 @@ def _environment_section(config: Any) -> list[str]:
     from uavland_jax.sweep.levels import environment as level
 
     out = ["## [environment]", ""]
-    out += ["Optional. The hinge level flies every design in this environment (deck motion, wind, "
-            "actuator limits, sensing: [environment](environment.md)), `seeds` times, and stores per "
-            "design the aggregates over the seeds. Without it the rows are those of the laboratory, "
-            "as before the table existed (same columns, same config hash). The MJX level does not "
-            "fly it (a config naming both is rejected); `uavland paper --environment FILE --level mjx` "
-            "does.", ""]
+    out += ["Optional. The rollout levels (`hinge`, `mjx`) fly every design in this environment "
+            "(deck motion, wind, actuator limits, sensing: [environment](environment.md)), `seeds` "
+            "times, and store per design the aggregates over the seeds. Without it the rows are those "
+            "of the laboratory, as before the table existed (same columns, same config hash). A config "
+            "with `[environment]` needs one of the two levels.", ""]
     out += ["| key | type | default | description |", "| --- | --- | --- | --- |",
             "| `file` | string | omitted | An environment file (a TOML file holding one `[environment]` "
             "table, `environments/*.toml`), relative to the config's folder; the inline keys are "
@@ -920,7 +919,41 @@ def _environment_section(config: Any) -> list[str]:
             "(the latest; NaN unless every seed completed), and a mean `M` and a largest `M_worst` "
             "for every M of " + ", ".join(f"`{m}`" for m in level.FLOAT_METRICS)
             + ". A row is `ok` only when every seed completed.", ""]
+    out += _mjx_environment_text()
     out += _example_block("environment") + [""]
+    return out
+
+
+MJX_ENVIRONMENT_COST = (
+    "Cost on the CPU, measured on a 2-core x86 CPU, jax 0.10.2, while other jobs loaded the "
+    "machine (a quiet machine is faster): `uavland sweep sweeps/paper_moderate_mjx.toml` (3 designs "
+    "x 2 seeds, 2 s horizon: 12,000 control ticks) took {total} in all, of which {compile} compiling "
+    "the MJX program (once per sweep) and {run} flying it (~{rate} ticks/s per configuration).")
+
+
+def _mjx_environment_text() -> list[str]:
+    """The mjx level in an environment (`levels.mjx_environment`): what it flies, its own columns, its cost."""
+    from uavland_jax.sweep.levels import mjx_environment as mjx_env
+
+    out = ["The `mjx` level flies the same environments (the same `env_*` axes and seeds: common random "
+           "numbers with the hinge level and across controllers) on the arm + hinge + UAV system in MJX: "
+           "the episode of `uavland paper --environment FILE --level mjx` (the arm on the "
+           "prescribed-motion deck, wind as a force on the UAV, the limits as actuator ranges, sensing), "
+           "with `augment` as the torque law's base-motion compensation and the observer's feed-forward. "
+           "Its rows have the hinge level's columns above, with the same names and aggregates, and a mean "
+           "`M` and a largest `M_worst` over the seeds for every M of "
+           + ", ".join(f"`{m}`" for m in mjx_env.MJX_METRICS)
+           + " (joint torques, joint-torque saturation and excess, the excursion beyond each joint's "
+           "position range [rad], how far the base strays from the deck within a tick [m]), "
+           "`joint_status` (the worst over the seeds: 1 a joint left its range, 2 a joint was outside "
+           "it from the start, as the home posture's joint 2 is, 0 in range) and `joint_left` (the "
+           "fraction of seeds in which a joint left its range). The joint position limits are "
+           "monitored, not enforced: `ok` is, as at the hinge level, every seed completed. The MJX "
+           "episode starts upright, so an initial attitude in `[scenario]` (`phi0_deg`, `theta0_deg`, "
+           "`psi0_deg`) is rejected with the mjx level. One program compiles per sweep (the chunk's "
+           "designs x seeds, the horizon, deck or not, observer or not), shared by every controller; it "
+           "runs the configurations one after another on the CPU and vmapped on a GPU.", ""]
+    out += [MJX_ENVIRONMENT_COST, ""]
     return out
 
 

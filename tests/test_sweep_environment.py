@@ -140,11 +140,12 @@ def test_bad_environment_tables_name_what_was_expected(table, message):
     assert message in str(err.value)
 
 
-def test_environment_needs_the_hinge_level():
-    with pytest.raises(ConfigError, match="environment: used by the hinge level, expected levels with 'hinge'"):
+def test_environment_needs_a_rollout_level():
+    # the mjx level flies it too (tests/test_sweep_environment_mjx.py)
+    with pytest.raises(ConfigError, match="environment: used by the rollout levels, expected levels with 'hinge' "
+                                          "or 'mjx'"):
         parse({**BASE, "levels": ["linear"], "environment": {"seeds": 2}})
-    with pytest.raises(ConfigError, match="the mjx level does not fly a sweep's"):
-        parse({**BASE, "levels": ["hinge", "mjx"], "environment": {"seeds": 2}})
+    assert parse({**BASE, "levels": ["hinge", "mjx"], "environment": {"seeds": 2}}).levels == ["hinge", "mjx"]
 
 
 def test_example_config_loads_and_hashes_its_environment_by_content(tmp_path):

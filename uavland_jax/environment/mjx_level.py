@@ -616,13 +616,12 @@ def joint_status(start: jax.Array, excess: jax.Array) -> jax.Array:
 
 @functools.lru_cache(maxsize=8)
 def _compiled(dt_sim: float, dtype: str, n_ticks: int, record: bool, batch: str, moving_base: bool,
-              observer: bool, per_design: bool = False):
-    """The jitted batch f(plant, outer, comp, env, arm, observer_gains, mv, tol, timeout): plant,
-    outer, comp and env carry the batch axis (the model is closed over); mv, tol and timeout are
-    shared, or, with `per_design`, batched like the plant (the sweep's per-design scenarios,
-    `sweep.levels.mjx_environment`)."""
+              observer: bool):
+    """The jitted batch f(plant, outer, comp, env, arm, observer_gains, mv, tol, timeout): every
+    argument but arm and observer_gains carries the batch axis (per-configuration scenarios: one
+    program for `rollout_env_mjx` and the sweep's mjx level, `sweep.levels.mjx_environment`); the
+    model is closed over."""
     _, mx, i, d0, r_pivot = system_env(dt_sim, dtype, moving_base)
-    scen_axis = 0 if per_design else None
 
     def one(plant, outer, comp, env, arm, obs, mv, tol, timeout):
         with jax.default_matmul_precision("highest"):
@@ -631,11 +630,9 @@ def _compiled(dt_sim: float, dtype: str, n_ticks: int, record: bool, batch: str,
 
     def many(plant, outer, comp, env, arm, obs, mv, tol, timeout):
         if batch == "vmap":
-            return jax.vmap(one, in_axes=(0, 0, 0, 0, None, None, scen_axis, scen_axis, scen_axis))(
+            return jax.vmap(one, in_axes=(0, 0, 0, 0, None, None, 0, 0, 0))(
                 plant, outer, comp, env, arm, obs, mv, tol, timeout)
-        if per_design:
-            return jax.lax.map(lambda b: one(*b[:4], arm, obs, *b[4:]), (plant, outer, comp, env, mv, tol, timeout))
-        return jax.lax.map(lambda b: one(*b, arm, obs, mv, tol, timeout), (plant, outer, comp, env))
+        return jax.lax.map(lambda b: one(*b[:4], arm, obs, *b[4:]), (plant, outer, comp, env, mv, tol, timeout))
 
     return jax.jit(many)
 
@@ -672,8 +669,9 @@ def prepare_env(plant: Plant, outer: OuterGains, environment: Environment, comp:
         env_b = jax.tree.map(lambda a: jnp.reshape(a, (size, *np.shape(a)[len(shape):])), environment)
     else:
         env_b = jax.tree.map(lambda a: jnp.broadcast_to(a, (size, *np.shape(a))), environment)
-    args = _cast((plant_b, outer_b, comp_b, env_b, arm, observer, jnp.asarray(moves(sc)), sc.tol, sc.timeout),
-                 jnp.dtype(dname))
+    scen = (flat(jnp.asarray(moves(sc)), np.shape(moves(sc))), flat(jnp.asarray(sc.tol), ()),
+            flat(jnp.asarray(sc.timeout), ()))  # one scenario for the batch, per configuration (`_compiled`)
+    args = _cast((plant_b, outer_b, comp_b, env_b, arm, observer, *scen), jnp.dtype(dname))
     fn = _compiled(float(dt_sim), dname, n_ticks, bool(record), batch, environment.deck is not None,
                    bool(np.any(np.asarray(comp.observer) != 0)))
     return fn, args, dname, shape

@@ -6,6 +6,10 @@
 | "hinge"  | `levels.hinge`  | Section IV rollout on the hinged dynamics (`rollout`)      | fused       |
 | "mjx"    | `levels.mjx`    | the same rollout on the arm + hinge + UAV system (`arm`)   | from the host |
 
+With `[environment]` the rollout levels fly the disturbed episode per design and Monte Carlo seed
+instead: `levels.environment` (hinge, fused) and `levels.mjx_environment` (mjx, from the host),
+with the same aggregated columns.
+
 A level function has the signature `fn(space, case, params, design) -> dict[str, (B,) Array]`; a
 `status_code` entry (0 = fine, else a `sweep.status` code) is folded into the row's `ok` and
 `status`. A fused level is traced into the chunk's evaluation program; one run from the host

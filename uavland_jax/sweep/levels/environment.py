@@ -29,7 +29,8 @@ Columns (besides the linear level's), aggregated over the seeds of a design:
 saturated), `excess_thrust`, `excess_torque_{x,y,z}` (peak demand beyond the limit), `peak_excursion`,
 `peak_wind_force`. A row is `ok` only when every seed completed (`rollout_status` 0); `landed`
 says how many did. With one seed each mean is that rollout's value, so the hinge level's own
-columns keep their meaning.
+columns keep their meaning. The mjx level in an environment (`levels.mjx_environment`) builds its
+environments and aggregates with this module's `environments`, `per_seed` and `aggregate`.
 """
 
 from __future__ import annotations

@@ -18,6 +18,9 @@ reports treat the two levels alike (the `level` column tells them apart):
   | peak_acc, peak_dtau, peak_tilt     | m/s^2, N m, deg | as the hinge level                      |
   | tau_peak, tau_peak_1 .. tau_peak_7 | N m    | max joint torque over joints, and per joint      |
 
+A config with `[environment]` flies the disturbed episode per design and Monte Carlo seed
+instead, with the hinge environment level's aggregated columns and these (`levels.mjx_environment`).
+
 Designs whose gains are not finite (a failed placement gives NaN gains) are flown with zero
 outer gains, so that nothing non-finite enters the simulation, and come back as
 `rollout_status` = nonfinite with NaN metrics; their row's `status` stays the placement's reason.

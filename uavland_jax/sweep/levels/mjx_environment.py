@@ -39,8 +39,8 @@ fly zero outer gains and come back `rollout_status` nonfinite with NaN metrics (
 The MJX episode starts upright: a `[scenario]` initial attitude is refused (`sweep.config`).
 
 Batching: the B designs x S seeds of a chunk are one batch of B S configurations (design-major,
-`levels.environment.per_seed`), flown by the jitted program of `mjx_level` (`_compiled` with
-per-design scenarios: the MJX model closed over, never an argument) one after another
+`levels.environment.per_seed`), flown by the jitted program of `rollout_env_mjx`
+(`mjx_level._compiled`: the MJX model closed over, never an argument) one after another
 (`lax.map`) on the CPU and vmapped on a GPU (`levels.mjx.batch_mode`). Its arguments do not
 depend on the controller, so one compilation per (horizon, chunk size x seeds, deck or not,
 observer or not) serves every case of a sweep; like `levels.mjx` it is called from the host
@@ -81,7 +81,7 @@ def program(space: Any, batch: str = "auto") -> Any:
     table = e.config()
     observer = env_level.AUGMENT_BY_NAME[e.augment].observer
     return mjx_level._compiled(mjx.DT_SIM, mjx.DTYPE, mjx.n_ticks(space), False, mjx.batch_mode(batch),
-                               table.deck is not None, bool(observer), per_design=True)
+                               table.deck is not None, bool(observer))
 
 
 def sweep_inputs(space: Any, case: Any, params: dict[str, jax.Array], design: Any) -> tuple[tuple, jax.Array]:
@@ -153,6 +153,12 @@ def columns(space: Any, case: Any, params: dict[str, jax.Array], design: Any) ->
       dict of (B,) arrays: the module table's columns and `status_code`.
     """
     args, flyable = sweep_inputs(space, case, params, design)
+    sharding = getattr(params["m"], "sharding", None)
+    if sharding is not None and len(sharding.device_set) == 1:
+        # one placement for every argument (some come from the chunk's programs, some are built
+        # here): the program's compilation key, which includes each argument's placement, is then
+        # one per sweep, and `rollout_env_mjx`'s arguments put there share it (the tests do)
+        args = jax.device_put(args, sharding)
     metrics, _ = program(space)(*args)
     S = int(env_level.seeds(space.config.environment).shape[0])
     return aggregate(grounded(env_level.by_seed(metrics, params["m"].shape, S), flyable))
