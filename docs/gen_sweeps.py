@@ -925,10 +925,16 @@ def _environment_section(config: Any) -> list[str]:
 
 
 MJX_ENVIRONMENT_COST = (
-    "Cost on the CPU, measured on a 2-core x86 CPU, jax 0.10.2, while other jobs loaded the "
-    "machine (a quiet machine is faster): `uavland sweep sweeps/paper_moderate_mjx.toml` (3 designs "
-    "x 2 seeds, 2 s horizon: 12,000 control ticks) took {total} in all, of which {compile} compiling "
-    "the MJX program (once per sweep) and {run} flying it (~{rate} ticks/s per configuration).")
+    "Cost on the CPU, measured on a 2-core x86 CPU, jax 0.10.2, while other jobs loaded the machine "
+    "(a quiet machine is faster): `uavland sweep sweeps/paper_moderate_mjx.toml --out DIR` (the three "
+    "controllers x 2 seeds: 6 rollouts of 2000 ticks) took 151 s wall, 145 s of CPU, from a cold "
+    "compile cache, and 42 s with the programs in the persistent compile cache (`~/.cache/uavland_jax/"
+    "xla`): compiling the MJX program is ~110 s of it, once per sweep. `python benchmarks/"
+    "bench_sweep_environment.py --designs 2 --timeout 0.25` times one chunk (2 designs, 1 s horizon) "
+    "after compilation: 944 ticks/s per configuration in the environment (2 seeds, 4.2 s per chunk) "
+    "against 3,734 ticks/s on the fixed base without it (0.54 s), the environment's MJX program "
+    "compiling in 154 s against 73 s; on a GPU the same script times vmapped batches (its docstring "
+    "has the command).")
 
 
 def _mjx_environment_text() -> list[str]:

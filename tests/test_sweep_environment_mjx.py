@@ -192,7 +192,7 @@ def _c_metrics(tr, env, sig_mv):
 
 
 def test_a_row_against_mujoco_c(study):
-    """The first design's row against its two seeds flown on MuJoCo's C engine (`mjx_reference.
+    """The windier design's row against its two seeds flown on MuJoCo's C engine (`mjx_reference.
     rollout_c_env`: the same closed loop, the same deck, air velocity and noise as input) and judged
     here in numpy. Tolerance 1e-7 relative: the two engines agree to ~1e-9 in qpos over such runs
     (tests/test_environment_mjx.py, which also compares rollout_env_mjx with it tick by tick), which
@@ -208,11 +208,11 @@ def test_a_row_against_mujoco_c(study):
     scenario = _scenario()
     mv = np.asarray(scenario.setpoints) - np.asarray(scenario.r0)
     ref = []
-    for s in range(2):
-        tr = rollout_c_env(PLANT, outer, envs[s], comp, 4 * TIMEOUT_S, scenario=scenario,
-                           signals=jax.tree.map(lambda a, s=s: a[s], sig))
-        ref.append(_c_metrics(tr, envs[s], mv))
-    row = df.iloc[0]
+    for k in (2, 3):  # design 1 (6 m/s), seeds 0 and 1 (design-major)
+        tr = rollout_c_env(PLANT, outer, envs[k], comp, 4 * TIMEOUT_S, scenario=scenario,
+                           signals=jax.tree.map(lambda a, k=k: a[k], sig))
+        ref.append(_c_metrics(tr, envs[k], mv))
+    row = df.iloc[1]
     assert row["rollout_status"] == max(r["status"] for r in ref)
     for name in ref[0]:
         if name == "status":

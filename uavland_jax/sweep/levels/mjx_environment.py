@@ -46,9 +46,10 @@ depend on the controller, so one compilation per (horizon, chunk size x seeds, d
 observer or not) serves every case of a sweep; like `levels.mjx` it is called from the host
 between the chunk's programs (`levels.Level.fused` False).
 
-Cost on the CPU: ~8e3 control ticks per second per configuration once compiled, as the
-environment episode of `uavland paper --environment FILE --level mjx` (docs/sweeps.md, section
-"[environment]", has a measured small run).
+Cost on the CPU (`benchmarks/bench_sweep_environment.py --designs 2 --timeout 0.25`, a 2-core
+x86 CPU shared with other jobs): ~9.4e2 control ticks per second per configuration once compiled,
+a quarter of the fixed-base mjx level's ~3.7e3 in the same run; the program compiles in ~2.5 min
+(docs/sweeps.md, section "[environment]").
 """
 
 from __future__ import annotations
