@@ -155,6 +155,30 @@ def test_rows_equal_rollout_env_mjx(study, direct):
     assert (df["peak_excursion"] > 0.005).all()  # the deck moves the pivot (compensated by the law)
 
 
+def test_designs_that_cannot_fly_are_nonfinite_rows(direct):
+    """A design whose gains are not finite (a failed placement) flies zero gains (`levels.mjx`) and
+    its row comes back nonfinite with NaN metrics; the other design's row is untouched."""
+    import jax
+    import jax.numpy as jnp
+
+    from uavland_jax.rollout import Status
+    from uavland_jax.sweep.levels.environment import by_seed
+    from uavland_jax.sweep.levels.mjx_environment import aggregate, grounded
+    from uavland_jax.sweep.status import Status as SweepStatus
+
+    m = by_seed(direct[0], (2,), 2)
+    all_fly = aggregate(m)
+    cols = aggregate(grounded(m, jnp.asarray([True, False])))
+    assert int(cols["rollout_status"][1]) == Status.NONFINITE
+    assert int(cols["status_code"][1]) == SweepStatus.ROLLOUT_NONFINITE
+    assert int(cols["segments"][1]) == 0 and float(cols["landed"][1]) == 0.0 and int(cols["joint_status"][1]) == 0
+    for name, v in cols.items():
+        np.testing.assert_array_equal(np.asarray(v)[0], np.asarray(all_fly[name])[0], err_msg=name)
+        if jnp.issubdtype(v.dtype, jnp.floating) and name not in ("landed", "joint_left"):
+            assert np.isnan(float(v[1])), name
+    assert jax.tree.structure(cols) == jax.tree.structure(all_fly)
+
+
 def _c_metrics(tr, env, sig_mv):
     """The episode's metrics in numpy from a MuJoCo C trajectory (`episode.run`, order "before": each
     tick's check on the state before the step, its peaks and means over the sampled ticks)."""

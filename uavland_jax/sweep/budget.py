@@ -88,7 +88,7 @@ def describe(e: dict[str, Any]) -> list[str]:
         lines.append(f"  rollouts: {e['rollout_steps']} control steps each")
     if e.get("seeds", 1) > 1:  # `[environment]`: one program flies chunk_size x seeds rollouts
         lines.append(f"  environment: {e['seeds']} Monte Carlo rollouts per design, "
-                     f"{e['chunk_size'] * e['seeds']} per chunk of the hinge level")
+                     f"{e['chunk_size'] * e['seeds']} per chunk of each rollout level")
     return lines
 
 
