@@ -5,7 +5,9 @@ across controllers, and the config's checks.
 One MJX program for the module: the sweep's (2 designs x 2 seeds, a 0.4 s horizon, base-motion
 compensation and the observer on) is the one `rollout_env_mjx` compiles for the same batch, so the
 direct flight reuses it (asserted: one compilation). The C reference flies one design's two seeds
-on MuJoCo's C engine (a Python loop, ~1 s each).
+on MuJoCo's C engine (a Python loop). Measured on a 2-core x86 CPU, jax 0.10.2, shared with other
+jobs: 150 s for the module, ~120 s of it compiling the MJX program, 12 s the C reference, 11 s the
+inputs of two controllers.
 """
 
 from __future__ import annotations
