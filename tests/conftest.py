@@ -1,5 +1,6 @@
 """Strict test setup: float64 on, warnings are errors (pyproject), derandomised hypothesis."""
 
+import contextlib
 import os
 
 # Before jax is imported anywhere: float64 everywhere in tests, CPU only, quiet.
@@ -23,6 +24,7 @@ if os.environ.get("UAVLAND_TEST_CODEGEN", "").strip().lower() != "default":
     if TEST_XLA_FLAG.split("=")[0] not in _flags:
         os.environ["XLA_FLAGS"] = f"{_flags} {TEST_XLA_FLAG}".strip()
 
+import pytest  # noqa: E402
 from hypothesis import HealthCheck, settings  # noqa: E402
 
 import uavland_jax  # noqa: E402
@@ -50,6 +52,40 @@ if os.environ.get("UAVLAND_TEST_CACHE", "").strip().lower() not in ("0", "off", 
     jax.config.update("jax_compilation_cache_dir", _cache)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+
+# Test-only: XLA with most of its optimisations off (`jax_disable_most_optimizations`: LLVM at -O0,
+# no expensive passes) in the modules and tests whose time is compiling MJX programs rather than
+# running them (`pytestmark = pytest.mark.usefixtures("quick_compiles")` for a module,
+# `usefixtures("quick_compiles_test")` for one test): the same float64 operations in less optimised
+# machine code, so the same results to rounding (every MJX test compares against MuJoCo C or another
+# program at tolerances far above rounding), in a fraction of the compile time (the moving-base
+# batch of test_environment_mjx.py, its compile and five 0.6 s runs: 158 s -> 92 s on a 2-core x86
+# CPU, jax 0.10.2), while its few thousand ticks still run in seconds. Not for the whole suite, whose
+# hinge-level rollouts run ~3.7x slower so. The jit caches do not key on the flag: a program compiled
+# under it and called again elsewhere in the process is merely slower.
+@contextlib.contextmanager
+def _most_optimizations_off():
+    import jax
+
+    before = jax.config.read("jax_disable_most_optimizations")
+    jax.config.update("jax_disable_most_optimizations", True)
+    try:
+        yield
+    finally:
+        jax.config.update("jax_disable_most_optimizations", before)
+
+
+@pytest.fixture(scope="module")
+def quick_compiles():
+    with _most_optimizations_off():
+        yield
+
+
+@pytest.fixture
+def quick_compiles_test():
+    with _most_optimizations_off():
+        yield
+
 
 # Compile time trips hypothesis deadlines; CI must be reproducible.
 settings.register_profile(

@@ -11,6 +11,9 @@ from uavland_jax.arm.rollout import rollout, run_paper_mjx
 from uavland_jax.rollout import STATUS_NAMES
 from uavland_jax.scenario import DEFAULT_R0, Scenario
 
+# its time is compiling two MJX programs (conftest.py)
+pytestmark = pytest.mark.usefixtures("quick_compiles")
+
 # Same model, same Euler step, same control arithmetic in float64: the two engines differ only in
 # the order of floating-point operations. Measured max |qpos_MJX - qpos_C| ~1e-15 over 1.5 s for all
 # three controllers; 1e-9 leaves room for other BLAS/XLA builds while still catching any modelling
@@ -67,17 +70,24 @@ def test_statuses_are_rows(mjx_run):
 @pytest.mark.slow
 def test_initial_attitude_matches_mujoco_c():
     """Scenario.euler0 at the MJX level: the ball joint starts turned so that the UAV has that
-    world attitude (arm at home), in MJX and in the C reference alike, and the runs agree."""
+    world attitude (arm at home), in MJX and in the C reference alike, and the runs agree.
+
+    Flown by the fixture's compiled program (its batch of four, horizon and set-point count; the
+    scenario, plant and gains are arguments), so no MJX program is compiled for it: the four
+    controllers on the default UAV hold the start (the same set-point twice), decoupling's run is
+    checked against C over the whole 1.5 s."""
     eu = np.array([0.05, -0.04, 0.2])
-    sc = Scenario.create(r0=DEFAULT_R0, setpoints=[DEFAULT_R0], tol=0.03, timeout=0.3, euler0=eu)
+    sc = Scenario.create(r0=DEFAULT_R0, setpoints=[DEFAULT_R0, DEFAULT_R0], tol=0.03, timeout=_HORIZON, euler0=eu)
     g = paper_gains()
-    _, rec = rollout(Plant.ardrone(), g["decoupling"], scenario=sc, batch="map", t_max=0.3, record=True)
-    tr = rollout_c(Plant.ardrone(), g["decoupling"], 0.3, scenario=sc)
-    np.testing.assert_allclose(np.asarray(rec.Phi[0]), eu, atol=1e-3)  # after the first 1 ms step
+    outer = OuterGains(K=jnp.stack([g[n].K for n in _NAMES]), use_cm=jnp.stack([g[n].use_cm for n in _NAMES]))
+    _, rec = rollout(Plant.ardrone(), outer, scenario=sc, batch="map", t_max=_HORIZON, record=True)
+    k = _NAMES.index("decoupling")
+    tr = rollout_c(Plant.ardrone(), g["decoupling"], _HORIZON, scenario=sc)
+    np.testing.assert_allclose(np.asarray(rec.Phi[k, 0]), eu, atol=1e-3)  # after the first 1 ms step
     np.testing.assert_allclose(tr.Phi[0], eu, atol=1e-3)
-    np.testing.assert_allclose(np.asarray(rec.qpos), tr.qpos, rtol=0, atol=_QPOS_ATOL)
-    np.testing.assert_allclose(np.asarray(rec.ctrl), tr.ctrl, rtol=0, atol=_CTRL_ATOL)
-    assert np.max(np.abs(np.asarray(rec.Phi[-1]))) < np.max(np.abs(eu))  # the PD law brings it back
+    np.testing.assert_allclose(np.asarray(rec.qpos[k]), tr.qpos, rtol=0, atol=_QPOS_ATOL)
+    np.testing.assert_allclose(np.asarray(rec.ctrl[k]), tr.ctrl, rtol=0, atol=_CTRL_ATOL)
+    assert np.max(np.abs(np.asarray(rec.Phi[k, -1]))) < np.max(np.abs(eu))  # the PD law brings it back
 
 
 @pytest.mark.slow

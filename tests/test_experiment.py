@@ -14,7 +14,8 @@ from uavland_jax.arm.rollout import run_paper_mjx
 from uavland_jax.controllers import CONTROLLERS, design
 from uavland_jax.episode import DIVERGED
 
-pytestmark = pytest.mark.slow  # one MJX compile per module
+# one MJX compile per module, with most of XLA's optimisations off (conftest.py)
+pytestmark = [pytest.mark.slow, pytest.mark.usefixtures("quick_compiles")]
 
 # short horizon: the compile (~20 s on the CPU) dominates; 0.5 s is 500 ticks per controller
 _T_MAX = 0.5
