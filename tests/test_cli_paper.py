@@ -35,6 +35,7 @@ _MJX_T_MAX = 0.5
 
 
 @pytest.mark.slow
+@pytest.mark.usefixtures("quick_compiles_test")  # its time is compiling the MJX program (conftest.py)
 def test_paper_mjx_writes_the_hinge_levels_table_and_figures(tmp_path):
     out = tmp_path / "paper_mjx"
     res = CliRunner().invoke(app, ["paper", "--level", "mjx", "--t-max", str(_MJX_T_MAX), "--out", str(out)])
@@ -92,6 +93,7 @@ direction_deg = 90.0
 
 
 @pytest.mark.slow
+@pytest.mark.usefixtures("quick_compiles_test")  # its time is compiling the MJX program (conftest.py)
 def test_paper_environment_mjx_writes_table_series_and_figures(tmp_path):
     import math
 

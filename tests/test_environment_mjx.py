@@ -28,9 +28,6 @@ from uavland_jax.environment.sensing import Sensing
 from uavland_jax.rollout import Sim
 from uavland_jax.scenario import DEFAULT_R0, Scenario
 
-# its time is compiling the MJX batch (conftest.py)
-pytestmark = pytest.mark.usefixtures("quick_compiles")
-
 PLANT = ul.Plant.ardrone()
 HORIZON = 0.6  # s: 600 ticks, ~2 s of MJX per member on a 2-core CPU once compiled
 # One move whose set-point is not reached in the horizon (tol 1 mm): every member flies the same

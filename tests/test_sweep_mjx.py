@@ -27,8 +27,7 @@ from uavland_jax.sweep.levels.scenario import horizon, scenario_of
 from uavland_jax.sweep.sampling import DesignSpace
 from uavland_jax.sweep.status import Status
 
-# its time is compiling MJX programs (conftest.py)
-pytestmark = [pytest.mark.slow, pytest.mark.usefixtures("quick_compiles")]
+pytestmark = pytest.mark.slow
 
 EXAMPLE = Path(__file__).resolve().parent.parent / "sweeps" / "mjx_check.toml"
 # As the example (4 s horizon, 2 cm moves), with the UAV starting yawed by 5 deg (Scenario.euler0),
