@@ -12,6 +12,9 @@ from uavland_jax.controllers import design
 from uavland_jax.rollout import Sim, rollout
 from uavland_jax.tuning import Parametrization, Problem, Schedule, Weights, evaluate, flatten, smooth_rollout, unflatten
 
+# its time is compiling gradient programs of short rollouts (conftest.py)
+pytestmark = pytest.mark.usefixtures("quick_compiles")
+
 # A short problem (two set-points, 0.8 s each at dt 1e-2): the gradient path is the same as for
 # the full experiment (gains formula -> RK4 scan -> smooth metrics), only shorter.
 SCENARIO = dict(setpoints=[[0.75, 0.05, 0.55], [0.7, 0.1, 0.5]])
