@@ -55,17 +55,19 @@ if os.environ.get("UAVLAND_TEST_CACHE", "").strip().lower() not in ("0", "off", 
 
 # Test-only: XLA with most of its optimisations off (`jax_disable_most_optimizations`: LLVM at -O0,
 # no expensive passes) in the modules and tests whose time is compiling programs that then run
-# briefly (MJX programs of a few thousand ticks, gradients of short rollouts):
+# briefly (MJX programs of a few thousand ticks, gradients of short rollouts, Pallas kernels):
 # `pytestmark = pytest.mark.usefixtures("quick_compiles")` for a module,
 # `usefixtures("quick_compiles_test")` for one test. The same float64 operations in less optimised
 # machine code, so the same results to rounding (those tests compare against MuJoCo C, finite
 # differences or another program at tolerances far above it), in less compile time. Measured in CPU
 # seconds of the pytest process on a 2-core x86 CPU, jax 0.10.2: test_arm_mjx.py 113 s -> 95 s,
-# test_experiment.py 69 s -> 59 s, test_cli_paper.py 134 s -> 114 s, test_tuning_objective.py
-# 134 s -> 105 s. Not where the programs run long (test_sweep_mjx.py, 4 s MJX rollouts:
-# 160 s -> 157 s; test_environment_mjx.py: 117 s -> 113 s) nor for the whole suite, whose
-# hinge-level rollouts run ~3.7x slower so. The jit caches do not key on the flag: a program compiled
-# under it and called again elsewhere in the process is merely slower.
+# test_experiment.py 69 s -> 59 s, test_cli_paper.py 134 s -> 114 s, test_tuning_objective.py 134 s
+# -> 105 s, test_placement_kernel.py (Pallas' interpreter) 201 s -> 144 s. Not for a test of
+# bit-equality between two programs (they may round differently at -O0), nor where the programs run
+# long (test_sweep_mjx.py, 4 s MJX rollouts: 160 s -> 157 s; test_environment_mjx.py: 117 s -> 113
+# s) nor for the whole suite, whose hinge-level rollouts run ~3.7x slower so. The jit caches do not
+# key on the flag: a program compiled under it and called again elsewhere in the process is merely
+# slower.
 @contextlib.contextmanager
 def _most_optimizations_off():
     import jax
