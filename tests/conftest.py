@@ -65,9 +65,10 @@ if os.environ.get("UAVLAND_TEST_CACHE", "").strip().lower() not in ("0", "off", 
 # -> 105 s, test_placement_kernel.py (Pallas' interpreter) 201 s -> 144 s. Not for a test of
 # bit-equality between two programs (they may round differently at -O0), nor where the programs run
 # long (test_sweep_mjx.py, 4 s MJX rollouts: 160 s -> 157 s; test_environment_mjx.py: 117 s -> 113
-# s) nor for the whole suite, whose hinge-level rollouts run ~3.7x slower so. The jit caches do not
-# key on the flag: a program compiled under it and called again elsewhere in the process is merely
-# slower.
+# s) nor for the whole suite, whose hinge-level rollouts run ~3.7x slower so. jit's in-memory caches
+# do not key on the flag (the persistent cache does: its key holds the compile options), so they are
+# cleared when the flag goes off again: no program compiled under it is reused by a later test, whose
+# bit-equality checks may compare it with one compiled optimised.
 @contextlib.contextmanager
 def _most_optimizations_off():
     import jax
@@ -77,6 +78,21 @@ def _most_optimizations_off():
     try:
         yield
     finally:
+        jax.clear_caches()
+        jax.config.update("jax_disable_most_optimizations", before)
+
+
+@pytest.fixture
+def optimized():
+    """XLA's optimisations on for one test of a `quick_compiles` module (a bit-equality check)."""
+    import jax
+
+    before = jax.config.read("jax_disable_most_optimizations")
+    jax.config.update("jax_disable_most_optimizations", False)
+    try:
+        yield
+    finally:
+        jax.clear_caches()
         jax.config.update("jax_disable_most_optimizations", before)
 
 

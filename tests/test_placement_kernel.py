@@ -14,6 +14,9 @@ from uavland_jax.placement import POLE_TOL, Reason, acker, diagnose, placement_p
 
 P = ul.Plant.ardrone()
 
+# its time is compiling Pallas kernels (interpreted) and designs (conftest.py)
+pytestmark = pytest.mark.usefixtures("quick_compiles")
+
 
 def _random_systems(n, count, seed):
     rng = np.random.default_rng(seed)
@@ -26,7 +29,6 @@ def _random_systems(n, count, seed):
     return A, B, poles
 
 
-@pytest.mark.usefixtures("quick_compiles_test")  # compile-bound (conftest.py)
 def test_inv_upper_is_the_inverse():
     from uavland_jax.placement.kernel import _inv_upper
 
@@ -43,7 +45,6 @@ def test_inv_upper_is_the_inverse():
         np.testing.assert_allclose(got, np.linalg.inv(R), rtol=1e-10, atol=1e-12)
 
 
-@pytest.mark.usefixtures("quick_compiles_test")  # compile-bound (conftest.py)
 @pytest.mark.parametrize("n", [3, 6])
 def test_kernel_acker_against_python_control_and_xla(n):
     A, B, poles = _random_systems(n, 40, seed=n)
@@ -70,7 +71,6 @@ def test_kernel_acker_against_python_control_and_xla(n):
     assert bool(jnp.all(got.ok[well]))
 
 
-@pytest.mark.usefixtures("quick_compiles_test")  # compile-bound (conftest.py)
 def test_kernel_flags_what_the_xla_path_flags():
     # uncontrollable, non-conjugate, unstable request, fine: one batch of the 3-state model
     A_mf, B_mf = model_free_model()
@@ -88,7 +88,6 @@ def test_kernel_flags_what_the_xla_path_flags():
     np.testing.assert_allclose(got.alpha[2:], [-1.0, 3.0], atol=1e-8)
 
 
-@pytest.mark.usefixtures("quick_compiles_test")  # compile-bound (conftest.py)
 def test_kernel_diagnoses_a_given_multi_input_gain():
     rng = np.random.default_rng(3)
     n = 100  # plausible plants whose decoupling pair measures down to ~1e-9 (test_placement)
@@ -120,7 +119,6 @@ def _near_pole_tol(err):
     return (np.asarray(err) > POLE_TOL / 100) & (np.asarray(err) < POLE_TOL * 100)
 
 
-@pytest.mark.usefixtures("quick_compiles_test")  # compile-bound (conftest.py)
 @pytest.mark.parametrize("controller", ul.CONTROLLERS)
 def test_design_backends_agree_on_a_plant_batch(controller):
     rng = np.random.default_rng(7)
@@ -151,7 +149,6 @@ def test_design_backend_is_validated():
         ul.design(P, "coupled", backend="cuda")
 
 
-@pytest.mark.usefixtures("quick_compiles_test")  # compile-bound (conftest.py)
 def test_grouped_kernels_equal_one_kernel_per_problem():
     # two signatures, (3, 1, no K) three times and (6, 2, K given) twice, with batch shapes that
     # differ inside a group (and one that spans two blocks of lanes once concatenated)
@@ -203,9 +200,11 @@ def test_design_kernel_lowers_for_cuda_through_triton(controller, model, monkeyp
     assert text.count("__gpu$xla.gpu.triton") == KERNELS[controller, model]
 
 
+@pytest.mark.usefixtures("optimized")
 def test_split_kernels_equal_the_fused_kernel():
-    # compiled with XLA's optimisations (no quick_compiles): the bit-equality below is of two
-    # optimised programs (with most optimisations off they differ in the last bit of ctrb)
+    # compiled with XLA's optimisations (conftest.py): the bit-equality below is of two optimised
+    # programs (with most optimisations off they differ in the last bit of ctrb); every call traces
+    # its kernels anew, and the persistent cache keys on the compile options, so both are optimised
     # split=True runs the controllability measure as a kernel of its own and feeds it to the
     # placement kernel: the same operations on the same lanes, so the same bits, on a 6-state
     # signature with K given (as decoupling x, y) and a 5-state Ackermann one
