@@ -1,5 +1,6 @@
 """Strict test setup: float64 on, warnings are errors (pyproject), derandomised hypothesis."""
 
+import contextlib
 import os
 
 # Before jax is imported anywhere: float64 everywhere in tests, CPU only, quiet.
@@ -23,6 +24,7 @@ if os.environ.get("UAVLAND_TEST_CODEGEN", "").strip().lower() != "default":
     if TEST_XLA_FLAG.split("=")[0] not in _flags:
         os.environ["XLA_FLAGS"] = f"{_flags} {TEST_XLA_FLAG}".strip()
 
+import pytest  # noqa: E402
 from hypothesis import HealthCheck, settings  # noqa: E402
 
 import uavland_jax  # noqa: E402
@@ -50,6 +52,61 @@ if os.environ.get("UAVLAND_TEST_CACHE", "").strip().lower() not in ("0", "off", 
     jax.config.update("jax_compilation_cache_dir", _cache)
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+
+# Test-only: XLA with most of its optimisations off (`jax_disable_most_optimizations`: LLVM at -O0,
+# no expensive passes) in the modules and tests whose time is compiling programs that then run
+# briefly (MJX programs of a few thousand ticks, gradients of short rollouts, Pallas kernels):
+# `pytestmark = pytest.mark.usefixtures("quick_compiles")` for a module,
+# `usefixtures("quick_compiles_test")` for one test. The same float64 operations in less optimised
+# machine code, so the same results to rounding (those tests compare against MuJoCo C, finite
+# differences or another program at tolerances far above it), in less compile time. Measured in CPU
+# seconds of the pytest process on a 2-core x86 CPU, jax 0.10.2: test_arm_mjx.py 113 s -> 95 s,
+# test_experiment.py 69 s -> 59 s, test_cli_paper.py 134 s -> 114 s, test_tuning_objective.py 134 s
+# -> 105 s, test_placement_kernel.py (Pallas' interpreter) 201 s -> 144 s. Not for a test of
+# bit-equality between two programs (they may round differently at -O0), nor where the programs run
+# long (test_sweep_mjx.py, 4 s MJX rollouts: 160 s -> 157 s; test_environment_mjx.py: 117 s -> 113
+# s) nor for the whole suite, whose hinge-level rollouts run ~3.7x slower so. jit's in-memory caches
+# do not key on the flag (the persistent cache does: its key holds the compile options), so they are
+# cleared when the flag goes off again: no program compiled under it is reused by a later test, whose
+# bit-equality checks may compare it with one compiled optimised.
+@contextlib.contextmanager
+def _most_optimizations_off():
+    import jax
+
+    before = jax.config.read("jax_disable_most_optimizations")
+    jax.config.update("jax_disable_most_optimizations", True)
+    try:
+        yield
+    finally:
+        jax.clear_caches()
+        jax.config.update("jax_disable_most_optimizations", before)
+
+
+@pytest.fixture
+def optimized():
+    """XLA's optimisations on for one test of a `quick_compiles` module (a bit-equality check)."""
+    import jax
+
+    before = jax.config.read("jax_disable_most_optimizations")
+    jax.config.update("jax_disable_most_optimizations", False)
+    try:
+        yield
+    finally:
+        jax.clear_caches()
+        jax.config.update("jax_disable_most_optimizations", before)
+
+
+@pytest.fixture(scope="module")
+def quick_compiles():
+    with _most_optimizations_off():
+        yield
+
+
+@pytest.fixture
+def quick_compiles_test():
+    with _most_optimizations_off():
+        yield
+
 
 # Compile time trips hypothesis deadlines; CI must be reproducible.
 settings.register_profile(

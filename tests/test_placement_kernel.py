@@ -14,6 +14,9 @@ from uavland_jax.placement import POLE_TOL, Reason, acker, diagnose, placement_p
 
 P = ul.Plant.ardrone()
 
+# its time is compiling Pallas kernels (interpreted) and designs (conftest.py)
+pytestmark = pytest.mark.usefixtures("quick_compiles")
+
 
 def _random_systems(n, count, seed):
     rng = np.random.default_rng(seed)
@@ -197,7 +200,11 @@ def test_design_kernel_lowers_for_cuda_through_triton(controller, model, monkeyp
     assert text.count("__gpu$xla.gpu.triton") == KERNELS[controller, model]
 
 
+@pytest.mark.usefixtures("optimized")
 def test_split_kernels_equal_the_fused_kernel():
+    # compiled with XLA's optimisations (conftest.py): the bit-equality below is of two optimised
+    # programs (with most optimisations off they differ in the last bit of ctrb); every call traces
+    # its kernels anew, and the persistent cache keys on the compile options, so both are optimised
     # split=True runs the controllability measure as a kernel of its own and feeds it to the
     # placement kernel: the same operations on the same lanes, so the same bits, on a 6-state
     # signature with K given (as decoupling x, y) and a 5-state Ackermann one
