@@ -26,10 +26,11 @@ per-plant warm time of the later ones (the first compiles), scaled by iters / se
 full iteration count (screen and refinement both grow linearly with it at a fixed screen
 fraction) is the extrapolated sequential per-plant time; the ratio is stated as measured on
 this device against that extrapolation, or against a sequential baseline from another device's
-JSON (`--seq-baseline`, for the GPU run against the 2-core CPU's):
+JSON (`--seq-baseline`, for the GPU run against the 2-core CPU's; `--seq-only` measures the
+baseline alone, without the batched run):
 
-    python benchmarks/bench_tune.py --grid 4 --starts 6 --iters 6 --patience 60 --seq-plants 3 --seq-iters 6 \
-        --cases decoupling --out reports/tune/bench_tune_grid_cpu.md           # 2-core CPU baseline
+    python benchmarks/bench_tune.py --grid 6 --starts 6 --iters 6 --patience 60 --seq-plants 6 --seq-iters 6 \
+        --cases decoupling --seq-only --out reports/tune/bench_tune_grid_cpu.md   # 2-core CPU baseline
     python benchmarks/bench_tune.py --grid 1024 --starts 6 --iters 60 --patience 60 --seq-plants 0 \
         --cases decoupling --seq-baseline reports/tune/bench_tune_grid_cpu.json \
         --out reports/tune/bench_tune_grid_gpu.md
@@ -277,15 +278,21 @@ def run_grid(args: argparse.Namespace) -> dict:
     key = jax.random.PRNGKey(args.seed)
     plants = grid_plants(args.grid, args.seed)
     flown = jax.tree.map(lambda a: a[:, None], plants)
+    from uavland_jax.envelope.runner import machine, source_commit
+
+    host = machine()
     row = {"case": name, "device": jax.devices()[0].device_kind, "platform": jax.devices()[0].platform,
+           "date": time.strftime("%Y-%m-%d", time.gmtime()), "commit": source_commit(),
+           "host": f"{host['cpu']}, {host['cores']} cores; jax {jax.__version__}",
            "plants": args.grid, "starts": args.starts, "iters": args.iters, "strategy": args.strategy,
            "horizon_s": args.horizon, "dt": args.dt}
-    res = tune_grid(problem, plants, flown, scenario, settings, args.starts, key)
-    jax.block_until_ready(res.theta)
-    row.update(grid_wall_s=res.wall_s, grid_compile_s=res.compile_s, grid_warm_s=res.warm_s,
-               grid_iterations=int(res.best_history.shape[0]), grid_evals=int(np.sum(res.evals)),
-               grid_plants_per_s=args.grid / res.wall_s, grid_plants_per_warm_s=args.grid / res.warm_s)
-    print(f"grid: {args.grid} plants in {res.wall_s:.1f} s ({res.compile_s:.1f} s compiling)", flush=True)
+    if not args.seq_only:
+        res = tune_grid(problem, plants, flown, scenario, settings, args.starts, key)
+        jax.block_until_ready(res.theta)
+        row.update(grid_wall_s=res.wall_s, grid_compile_s=res.compile_s, grid_warm_s=res.warm_s,
+                   grid_iterations=int(res.best_history.shape[0]), grid_evals=int(np.sum(res.evals)),
+                   grid_plants_per_s=args.grid / res.wall_s, grid_plants_per_warm_s=args.grid / res.warm_s)
+        print(f"grid: {args.grid} plants in {res.wall_s:.1f} s ({res.compile_s:.1f} s compiling)", flush=True)
     if args.seq_plants > 0:
         seq_settings = dataclasses.replace(settings, iters=args.seq_iters)
         times = []
@@ -311,23 +318,27 @@ def run_grid(args: argparse.Namespace) -> dict:
                    seq_per_plant_s_extrapolated=base["seq_warm_per_plant_s"] * args.iters / base["seq_iters"],
                    seq_device=f"{base['device']} ({args.seq_baseline})")
         row["seq_plants_per_s"] = 1.0 / row["seq_per_plant_s_extrapolated"]
-    if "seq_plants_per_s" in row:
+    if "seq_plants_per_s" in row and "grid_plants_per_s" in row:
         row["ratio_wall"] = row["grid_plants_per_s"] / row["seq_plants_per_s"]
     return row
 
 
 def grid_table(row: dict) -> str:
-    lines = [f"# bench_tune --grid: {row['plants']} plants tuned at once ({row['platform']}: {row['device']})", "",
+    what = f"{row['plants']} plants tuned at once" if "grid_wall_s" in row else \
+        f"the sequential baseline, {row.get('seq_plants')} plants tuned one after another"
+    lines = [f"# bench_tune --grid: {what} ({row['platform']}: {row['device']})", "",
              f"Case {row['case']}, hinge level, {row['starts']} starts x {row['iters']} iterations per plant "
              f"(strategy {row['strategy']}), objective horizon {row['horizon_s']} s at dt {row['dt']} s; plants: "
              "a Sobol' sample of l in [0.10, 0.25] m x m in [0.40, 0.56] kg.", "",
              "| quantity | value |", "| --- | --- |",
-             f"| batched: wall, compilation included [s] | {row['grid_wall_s']:.2f} |",
-             f"| batched: compilation [s] | {row['grid_compile_s']:.2f} |",
-             f"| batched: warm [s] | {row['grid_warm_s']:.2f} |",
-             f"| batched: iterations run | {row['grid_iterations']} |",
-             f"| batched: plants / wall s | {row['grid_plants_per_s']:.4g} |",
-             f"| batched: plants / warm s | {row['grid_plants_per_warm_s']:.4g} |"]
+             f"| measured: date, commit, host | {row.get('date')}, {row.get('commit')}, {row.get('host')} |"]
+    if "grid_wall_s" in row:  # absent with --seq-only
+        lines += [f"| batched: wall, compilation included [s] | {row['grid_wall_s']:.2f} |",
+                  f"| batched: compilation [s] | {row['grid_compile_s']:.2f} |",
+                  f"| batched: warm [s] | {row['grid_warm_s']:.2f} |",
+                  f"| batched: iterations run | {row['grid_iterations']} |",
+                  f"| batched: plants / wall s | {row['grid_plants_per_s']:.4g} |",
+                  f"| batched: plants / warm s | {row['grid_plants_per_warm_s']:.4g} |"]
     if "seq_plants_per_s" in row:
         lines += [f"| sequential ({row['seq_device']}): measured per-plant warm time at {row['seq_iters']} "
                   f"iterations, mean of {row['seq_plants'] - 1} plants after the first [s] | "
@@ -336,8 +347,9 @@ def grid_table(row: dict) -> str:
                   f"{row['seq_iters']}) [s] | {row['seq_per_plant_s_extrapolated']:.3f} |",
                   f"| sequential: plants / s (extrapolated) | {row['seq_plants_per_s']:.4g} |",
                   f"| sequential: host cores, 1-min load average during the runs | {row.get('seq_host_cores')}, "
-                  f"{row.get('seq_loadavg_1min')} |",
-                  f"| ratio: batched plants / wall s over sequential plants / s | {row['ratio_wall']:.3g} |"]
+                  f"{row.get('seq_loadavg_1min')} |"]
+    if "ratio_wall" in row:
+        lines += [f"| ratio: batched plants / wall s over sequential plants / s | {row['ratio_wall']:.3g} |"]
     return "\n".join(lines) + "\n"
 
 
@@ -366,6 +378,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
     ap.add_argument("--grid", type=int, default=0, help="plant-grid mode: tune this many plants at once (0: off)")
     ap.add_argument("--seq-plants", type=int, default=3, help="grid mode: plants tuned one after another (0: none)")
     ap.add_argument("--seq-iters", type=int, default=6, help="grid mode: iterations of the sequential runs")
+    ap.add_argument("--seq-only", action="store_true",
+                    help="grid mode: only the sequential baseline (the batched run is the GPU's)")
     ap.add_argument("--seq-baseline", default=None, help="grid mode: a grid JSON whose sequential figures to use")
     ap.add_argument("--out", default="reports/bench_tune.md", help="markdown table; rows also to <out>.json")
     args = ap.parse_args(argv)
