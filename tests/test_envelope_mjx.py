@@ -26,7 +26,7 @@ from uavland_jax.episode import COMPLETED, DIVERGED, NONFINITE, RUNNING, STATUS_
 from uavland_jax.rollout import Sim
 from uavland_jax.scenario import DEFAULT_R0, Scenario
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.usefixtures("quick_compiles")]  # tests/conftest.py
 
 PLANT = ul.Plant.ardrone()
 T_MAX = 0.6  # s: 600 ticks
@@ -51,16 +51,6 @@ CONFIG = {
 }
 SEEDS = (11, 12)
 OUTER = from_K("decoupling", ul.design(PLANT, "decoupling").K)
-
-
-@pytest.fixture(scope="module", autouse=True)
-def quick_compiles():
-    import jax
-
-    before = jax.config.read("jax_disable_most_optimizations")
-    jax.config.update("jax_disable_most_optimizations", True)
-    yield
-    jax.config.update("jax_disable_most_optimizations", before)
 
 
 @pytest.fixture(scope="module")

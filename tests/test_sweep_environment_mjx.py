@@ -5,9 +5,10 @@ across controllers, and the config's checks.
 One MJX program for the module: the sweep's (2 designs x 2 seeds, a 0.4 s horizon, base-motion
 compensation and the observer on) is the one `rollout_env_mjx` compiles for the same batch, so the
 direct flight reuses it (asserted: one compilation). The C reference flies one design's two seeds
-on MuJoCo's C engine (a Python loop). Measured on a 2-core x86 CPU, jax 0.10.2, shared with other
-jobs: 150 s for the module, ~120 s of it compiling the MJX program, 12 s the C reference, 11 s the
-inputs of two controllers.
+on MuJoCo's C engine (a Python loop). The module compiles with most of XLA's optimisations off
+(`quick_compiles`, tests/conftest.py: the same arithmetic; the 1e-12 row check compares one program
+with itself, the C check is at 1e-7). Measured in CPU seconds of the pytest process on a 2-core x86
+CPU, jax 0.10.2: 133 s optimised, 84 s so.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from uavland_jax.episode import COMPLETED, DIVERGED, NONFINITE, RUNNING, TIMEOUT
 from uavland_jax.scenario import DEFAULT_R0, DEFAULT_SETPOINTS
 from uavland_jax.sweep import ConfigError, load, parse, run
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.usefixtures("quick_compiles")]  # tests/conftest.py
 
 TIMEOUT_S = 0.1  # s per segment: a 0.4 s horizon (400 ticks); the first segment's timeout ends the window
 SCALE = 0.05
