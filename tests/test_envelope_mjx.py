@@ -220,12 +220,12 @@ def test_the_worst_rollout_is_rendered_as_a_gif(study):
     row = rows[(rows["cell"] == info["cell"]) & (rows["seed"] == info["seed"])].iloc[0]
     assert info["t_end"] == pytest.approx(float(row["t_end"]), abs=1e-9)
     assert info["status"] == STATUS_NAMES[int(row["status"])]
-    gif = Image.open(info["path"])
-    assert gif.n_frames == 4 and gif.size == (160, 120)
-    frames = []
-    for k in range(gif.n_frames):
-        gif.seek(k)
-        frames.append(np.asarray(gif.convert("RGB"), float))
+    with Image.open(info["path"]) as gif:
+        assert gif.n_frames == 4 and gif.size == (160, 120)
+        frames = []
+        for k in range(gif.n_frames):
+            gif.seek(k)
+            frames.append(np.asarray(gif.convert("RGB"), float))
     assert all(f[40:].std() > 5.0 for f in frames)  # below the label: a picture, not a blank
     assert any(np.any(f[40:] != frames[0][40:]) for f in frames[1:])  # that changes over the rollout
     from uavland_jax.report.envelope import write_envelope_report
