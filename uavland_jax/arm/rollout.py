@@ -97,6 +97,16 @@ def _cast(tree: Any, dtype) -> Any:
 
 
 @functools.lru_cache(maxsize=8)
+def batch_mode(batch: str = "auto") -> str:
+    """"vmap" or "map" for `batch` ("auto": "vmap" on a GPU, "map" elsewhere, where vmapped MJX
+    was measured ~1000x slower than one configuration after another)."""
+    if batch == "auto":
+        batch = "vmap" if jax.default_backend() == "gpu" else "map"
+    if batch not in ("vmap", "map"):
+        raise ValueError(f"batch: expected 'auto', 'vmap' or 'map', found {batch!r}")
+    return batch
+
+
 def system(dt_sim: float = 1e-3, dtype: str = "float64"):
     """(MjModel, mjx.Model, Ids, initial mjx.Data at the home posture) for a simulation step.
 
@@ -274,10 +284,7 @@ def prepare(plant: Plant, outer: OuterGains, *, arm: ArmGains | None = None, sce
     t_max = sc.horizon() if t_max is None else t_max
     dt = n_sub * dt_sim
     n_ticks = int(math.ceil(round(t_max / dt, 9)))
-    if batch == "auto":
-        batch = "vmap" if jax.default_backend() == "gpu" else "map"
-    if batch not in ("vmap", "map"):
-        raise ValueError(f"batch: expected 'auto', 'vmap' or 'map', found {batch!r}")
+    batch = batch_mode(batch)
     dname = jnp.dtype(dtype).name
     shape = jnp.broadcast_shapes(plant.batch_shape, outer.use_cm.shape)
     size = int(np.prod(shape, dtype=int))
@@ -340,4 +347,4 @@ def run_paper_mjx(plant: Plant | None = None, designs: Any = None, scenario: Any
     return (df, jax.tree_util.tree_map(np.asarray, rec)) if return_record else df
 
 
-__all__ = ["Metrics", "Record", "rollout", "run_paper_mjx", "sense", "simulate", "system"]
+__all__ = ["Metrics", "Record", "batch_mode", "rollout", "run_paper_mjx", "sense", "simulate", "system"]

@@ -92,7 +92,7 @@ from uavland_jax.arm.control import (
     euler_angles,
 )
 from uavland_jax.arm.rollout import Metrics as ArmMetrics
-from uavland_jax.arm.rollout import _cast, sense
+from uavland_jax.arm.rollout import _cast, batch_mode, sense
 from uavland_jax.arm.scenario import arm_path, coerce, moves
 from uavland_jax.environment import deck as deck_mod
 from uavland_jax.environment import sensing as sensing_mod
@@ -650,10 +650,7 @@ def prepare_env(plant: Plant, outer: OuterGains, environment: Environment, comp:
         raise ValueError(f"scenario.euler0: the MJX level in an environment starts upright, found {sc.euler0}")
     t_max = sc.horizon() if t_max is None else t_max
     n_ticks = int(math.ceil(round(t_max / dt_sim, 9)))
-    if batch == "auto":
-        batch = "vmap" if jax.default_backend() == "gpu" else "map"
-    if batch not in ("vmap", "map"):
-        raise ValueError(f"batch: expected 'auto', 'vmap' or 'map', found {batch!r}")
+    batch = batch_mode(batch)
     dname = jnp.dtype(dtype).name
     leaves = [plant.batch_shape, outer.use_cm.shape, *(np.shape(v) for v in jax.tree.leaves(comp))]
     if env_batched:

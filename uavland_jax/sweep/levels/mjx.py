@@ -50,7 +50,7 @@ import jax.numpy as jnp
 
 from uavland_jax.arm import model as arm_model
 from uavland_jax.arm.control import ArmGains, OuterGains, from_design
-from uavland_jax.arm.rollout import Metrics, _compiled
+from uavland_jax.arm.rollout import Metrics, _compiled, batch_mode
 from uavland_jax.plant import Plant, field_names
 from uavland_jax.rollout import Status
 from uavland_jax.sweep import status as sweep_status
@@ -89,15 +89,6 @@ def program(n_ticks: int, dt_sim: float = DT_SIM, dtype: str = DTYPE, batch: str
     (n_ticks, dt_sim, dtype, batch, B), shared by every controller.
     """
     return _Program(int(n_ticks), float(dt_sim), dtype, batch_mode(batch))
-
-
-def batch_mode(batch: str = "auto") -> str:
-    """"vmap" or "map" for `batch` ("auto": "vmap" on a GPU, "map" elsewhere; module docstring)."""
-    if batch == "auto":
-        batch = "vmap" if jax.default_backend() == "gpu" else "map"
-    if batch not in ("vmap", "map"):
-        raise ValueError(f"batch: expected 'auto', 'vmap' or 'map', found {batch!r}")
-    return batch
 
 
 def n_ticks(space: Any) -> int:
@@ -184,5 +175,5 @@ def lower(space: Any, case: Any, params: Any, design: Any) -> jax.stages.Lowered
     return program(n_ticks(space)).lower(*args)
 
 
-__all__ = ["DT_SIM", "DTYPE", "batch_mode", "columns", "lower", "metric_columns", "n_ticks", "program",
+__all__ = ["DT_SIM", "DTYPE", "columns", "lower", "metric_columns", "n_ticks", "program",
            "sweep_inputs"]

@@ -41,7 +41,7 @@ The MJX episode starts upright: a `[scenario]` initial attitude is refused (`swe
 Batching: the B designs x S seeds of a chunk are one batch of B S configurations (design-major,
 `levels.environment.per_seed`), flown by the jitted program of `rollout_env_mjx`
 (`mjx_level._compiled`: the MJX model closed over, never an argument) one after another
-(`lax.map`) on the CPU and vmapped on a GPU (`levels.mjx.batch_mode`). Its arguments do not
+(`lax.map`) on the CPU and vmapped on a GPU (`arm.rollout.batch_mode`). Its arguments do not
 depend on the controller, so one compilation per (horizon, chunk size x seeds, deck or not,
 observer or not) serves every case of a sweep; like `levels.mjx` it is called from the host
 between the chunk's programs (`levels.Level.fused` False).
@@ -61,7 +61,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from uavland_jax.arm.model import N_ARM
-from uavland_jax.arm.rollout import _cast
+from uavland_jax.arm.rollout import _cast, batch_mode
 from uavland_jax.environment import mjx_level
 from uavland_jax.environment.hinge_level import ObserverGains
 from uavland_jax.rollout import Status
@@ -81,7 +81,7 @@ def program(space: Any, batch: str = "auto") -> Any:
     e = space.config.environment
     table = e.config()
     observer = env_level.AUGMENT_BY_NAME[e.augment].observer
-    return mjx_level._compiled(mjx.DT_SIM, mjx.DTYPE, mjx.n_ticks(space), False, mjx.batch_mode(batch),
+    return mjx_level._compiled(mjx.DT_SIM, mjx.DTYPE, mjx.n_ticks(space), False, batch_mode(batch),
                                table.deck is not None, bool(observer))
 
 
