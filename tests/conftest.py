@@ -70,11 +70,11 @@ if os.environ.get("UAVLAND_TEST_CACHE", "").strip().lower() not in ("0", "off", 
 # cleared when the flag goes off again: no program compiled under it is reused by a later test, whose
 # bit-equality checks may compare it with one compiled optimised.
 @contextlib.contextmanager
-def _most_optimizations_off():
+def _most_optimizations_off(off: bool = True):
     import jax
 
     before = jax.config.read("jax_disable_most_optimizations")
-    jax.config.update("jax_disable_most_optimizations", True)
+    jax.config.update("jax_disable_most_optimizations", off)
     try:
         yield
     finally:
@@ -85,15 +85,8 @@ def _most_optimizations_off():
 @pytest.fixture
 def optimized():
     """XLA's optimisations on for one test of a `quick_compiles` module (a bit-equality check)."""
-    import jax
-
-    before = jax.config.read("jax_disable_most_optimizations")
-    jax.config.update("jax_disable_most_optimizations", False)
-    try:
+    with _most_optimizations_off(False):
         yield
-    finally:
-        jax.clear_caches()
-        jax.config.update("jax_disable_most_optimizations", before)
 
 
 @pytest.fixture(scope="module")
