@@ -123,18 +123,25 @@ def sweep_inputs(space: Any, case: Any, params: dict[str, jax.Array], design: An
     return args, flyable
 
 
+def grounded(tree: Any, flyable: jax.Array) -> Any:
+    """`tree` (every leaf with the designs' axis first, (B, ...)) with the designs that could not fly
+    (flyable (B,) False) blanked: NaN floats, zero integers. Shared with `levels.mjx_environment`."""
+
+    def leaf(v: jax.Array) -> jax.Array:
+        empty = jnp.nan if jnp.issubdtype(v.dtype, jnp.floating) else 0
+        return jnp.where(flyable.reshape(flyable.shape + (1,) * (v.ndim - 1)), v, empty).astype(v.dtype)
+
+    return jax.tree.map(leaf, tree)
+
+
 def metric_columns(metrics: Metrics, flyable: jax.Array) -> dict[str, jax.Array]:
     """Result columns (module table) and `status_code` from batched `Metrics`; rows that could
     not fly are nonfinite with NaN metrics."""
-    cols: dict[str, jax.Array] = {}
-    for name in Metrics._fields:
-        if name in ("status", "tau_peak_j"):
-            continue
-        value = getattr(metrics, name)
-        empty = jnp.nan if jnp.issubdtype(value.dtype, jnp.floating) else 0
-        cols[name] = jnp.where(flyable, value, empty)
+    m = grounded(metrics, flyable)
+    cols: dict[str, jax.Array] = {name: getattr(m, name) for name in Metrics._fields
+                                  if name not in ("status", "tau_peak_j")}
     for j in range(arm_model.N_ARM):
-        cols[f"tau_peak_{j + 1}"] = jnp.where(flyable, metrics.tau_peak_j[..., j], jnp.nan)
+        cols[f"tau_peak_{j + 1}"] = m.tau_peak_j[..., j]
     status = jnp.where(flyable, metrics.status, int(Status.NONFINITE)).astype(jnp.int32)
     cols["rollout_status"] = status
     cols["status_code"] = sweep_status.from_rollout(status)
@@ -175,5 +182,5 @@ def lower(space: Any, case: Any, params: Any, design: Any) -> jax.stages.Lowered
     return program(n_ticks(space)).lower(*args)
 
 
-__all__ = ["DT_SIM", "DTYPE", "columns", "lower", "metric_columns", "n_ticks", "program",
+__all__ = ["DT_SIM", "DTYPE", "columns", "grounded", "lower", "metric_columns", "n_ticks", "program",
            "sweep_inputs"]

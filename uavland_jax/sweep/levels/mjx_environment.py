@@ -112,15 +112,9 @@ def sweep_inputs(space: Any, case: Any, params: dict[str, jax.Array], design: An
 
 def grounded(m: mjx_level.EnvMetrics, flyable: jax.Array) -> mjx_level.EnvMetrics:
     """Per-seed metrics (B, S) with the designs that could not fly (flyable (B,) False) nonfinite:
-    NaN floats, zero counts, `rollout_status` nonfinite (`levels.mjx.metric_columns`)."""
-    f = flyable[:, None]
-
-    def leaf(v: jax.Array) -> jax.Array:
-        empty = jnp.nan if jnp.issubdtype(v.dtype, jnp.floating) else 0
-        return jnp.where(f.reshape(f.shape + (1,) * (v.ndim - 2)), v, empty).astype(v.dtype)
-
-    m = jax.tree.map(leaf, m)
-    status = jnp.where(f, m.base.status, int(Status.NONFINITE)).astype(m.base.status.dtype)
+    NaN floats, zero counts (`levels.mjx.grounded`), `rollout_status` nonfinite."""
+    status = jnp.where(flyable[:, None], m.base.status, int(Status.NONFINITE)).astype(m.base.status.dtype)
+    m = mjx.grounded(m, flyable)
     return m._replace(base=m.base._replace(status=status))
 
 
