@@ -88,7 +88,7 @@ def main() -> None:
                 "dtype": args.dtype, "n_waves": args.n_waves, "wind": args.wind, "sensing": args.sensing,
                 "controller": args.controller, "variant": args.variant, "chunk": args.chunk,
                 "end_to_end_s": round(wall, 3), "summaries_written_s": round(m["timings"]["summaries_written_s"], 3),
-                "rollouts_per_s": round(m["rollouts"] / wall, 1),
+                "rollouts_per_s": float(f"{m['rollouts'] / wall:.4g}"),
                 "steps_per_s": float(f"{m['rollouts'] * steps / wall:.4g}"),
                 "cache_files": len(os.listdir(cache)), "commit": m["commit"]}), flush=True)
 
