@@ -7,7 +7,7 @@ import pytest
 from uavland_jax import Plant
 from uavland_jax.arm.control import OuterGains, paper_gains
 from uavland_jax.arm.reference import rollout_c
-from uavland_jax.arm.rollout import rollout, run_paper_mjx
+from uavland_jax.arm.rollout import batch_mode, rollout, run_paper_mjx, system
 from uavland_jax.rollout import STATUS_NAMES
 from uavland_jax.scenario import DEFAULT_R0, Scenario
 
@@ -103,3 +103,13 @@ def test_vmap_matches_mujoco_c():
         tr = rollout_c(Plant.ardrone(l=float(plant.l[k])), OuterGains(outer.K[k], outer.use_cm[k]), 0.002)
         np.testing.assert_allclose(np.asarray(rec.qpos[k]), tr.qpos, rtol=0, atol=_QPOS_ATOL)
         np.testing.assert_allclose(np.asarray(rec.ctrl[k]), tr.ctrl, rtol=0, atol=_CTRL_ATOL)
+
+
+def test_system_is_built_once_and_batch_mode_is_checked():
+    """`system` is cached per (dt_sim, dtype): every rollout of a process closes over the same MJX
+    model, so jit's caches (keyed on it) are not missed by a rebuilt copy."""
+    assert system(1e-3, "float64") is system(1e-3, "float64")
+    assert batch_mode("map") == "map" and batch_mode("vmap") == "vmap" and batch_mode() == "map"  # CPU
+    with pytest.raises(ValueError, match="batch: expected"):
+        batch_mode("pmap")
+

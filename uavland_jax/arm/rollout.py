@@ -96,7 +96,6 @@ def _cast(tree: Any, dtype) -> Any:
     return jax.tree_util.tree_map(leaf, tree)
 
 
-@functools.lru_cache(maxsize=8)
 def batch_mode(batch: str = "auto") -> str:
     """"vmap" or "map" for `batch` ("auto": "vmap" on a GPU, "map" elsewhere, where vmapped MJX
     was measured ~1000x slower than one configuration after another)."""
@@ -107,6 +106,7 @@ def batch_mode(batch: str = "auto") -> str:
     return batch
 
 
+@functools.lru_cache(maxsize=8)
 def system(dt_sim: float = 1e-3, dtype: str = "float64"):
     """(MjModel, mjx.Model, Ids, initial mjx.Data at the home posture) for a simulation step.
 
