@@ -100,13 +100,16 @@ def test_gpu_code_path_gives_the_same_designs(monkeypatch):
     ref = [design(pl, c, p) for pl, c, p, _ in cases]
     monkeypatch.setattr(jax, "default_backend", lambda: "gpu")
     assert linalg.matmul(np.eye(2), np.eye(2)).shape == (2, 2)
-    with jax.disable_jit():  # trace afresh, with the patched backend
-        for (pl_in, c, p, tols), d_ref in zip(cases, ref, strict=True):
-            d = design.__wrapped__(pl_in, c, p)
-            for ax, pl in d.placements.items():
-                r = d_ref.placements[ax]
-                np.testing.assert_allclose(pl.K, r.K, rtol=1e-9, atol=1e-12)
-                np.testing.assert_allclose(pl.coeffs_achieved, r.coeffs_achieved, rtol=1e-9, atol=1e-9)
-                for rows, tol in (tols[ax] if tols else [(slice(None), 5e-3)]):
-                    np.testing.assert_allclose(pl.alpha[rows], r.alpha[rows], rtol=tol, atol=tol, err_msg=f"{c} {ax}")
-                np.testing.assert_array_equal(pl.reason, r.reason)
+    jax.clear_caches()  # every jit traces afresh, with the patched backend
+    try:
+        got = [jax.jit(design.__wrapped__, static_argnums=1)(pl_in, c, p) for pl_in, c, p, _ in cases]
+    finally:
+        jax.clear_caches()  # later tests in this process trace for the CPU again
+    for (_, c, _, tols), d_ref, d in zip(cases, ref, got, strict=True):
+        for ax, pl in d.placements.items():
+            r = d_ref.placements[ax]
+            np.testing.assert_allclose(pl.K, r.K, rtol=1e-9, atol=1e-12)
+            np.testing.assert_allclose(pl.coeffs_achieved, r.coeffs_achieved, rtol=1e-9, atol=1e-9)
+            for rows, tol in (tols[ax] if tols else [(slice(None), 5e-3)]):
+                np.testing.assert_allclose(pl.alpha[rows], r.alpha[rows], rtol=tol, atol=tol, err_msg=f"{c} {ax}")
+            np.testing.assert_array_equal(pl.reason, r.reason)
