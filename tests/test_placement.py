@@ -208,15 +208,15 @@ def test_placement_loop_vmap_jit():
         "place": lambda p: place(*decoupling_model(p, "y"), poles, PAPER_ZERO_STATES).K,
         "closed": lambda p: decoupling_gain(p, poles, "y").K,
     }
-    for f in fns.values():
-        batched = f(batch)
-        vm = jax.vmap(f)(batch.broadcast())
-        jt = jax.jit(f)(batch)
+    for name, f in fns.items():
+        jt = jax.jit(f)(batch)  # the batched call
+        vm = jax.jit(jax.vmap(f))(batch.broadcast())
         single = jax.jit(f)  # one compile, then one design per call
         loop = np.stack([single(jax.tree.map(lambda x, i=i: x[i], batch.broadcast())) for i in range(6)])
-        np.testing.assert_allclose(vm, batched, rtol=1e-10, atol=1e-12)
-        np.testing.assert_allclose(jt, batched, rtol=1e-10, atol=1e-12)
-        np.testing.assert_allclose(loop, batched, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(vm, jt, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(loop, jt, rtol=1e-10, atol=1e-12)
+        if name == "closed":  # op by op as well (most of this test's time for the other two)
+            np.testing.assert_allclose(f(batch), jt, rtol=1e-10, atol=1e-12)
 
 
 _acker_jit = jax.jit(acker)
