@@ -1,4 +1,4 @@
-"""Sweep scaling over devices of one host (issue 9): designs/s per device count, equal results.
+"""Sweep scaling over devices of one host: designs/s per device count, equal results.
 
 Runs one sweep config end to end (`uavland_jax.sweep.run`, parquet included) with its design axis
 sharded over the first 1, 2, 4, ... local devices, and reports for each device count the wall

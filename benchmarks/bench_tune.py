@@ -146,7 +146,7 @@ def run_case(name: str, args: argparse.Namespace) -> list[dict]:
     rows[1]["best_start"] = res.start
     rows[1]["screen_evals"] = int(res.screen_values.size)
     rows[1]["screen_best"] = float(np.min(res.screen_values)) if res.screen_values.size else math.nan
-    # cost to a target objective (issue 8): rollouts until 1 % better than the paper poles' objective
+    # cost to a target objective: rollouts until 1 % better than the paper poles' objective
     # (the tuner's start 0 is the paper's poles, so the paper's own value would be reached at once),
     # and until the equal-wall-time random search's final best, were first reached; warm seconds pro
     # rata of the rollouts

@@ -29,7 +29,7 @@ def test_paper_rejects_unknown_level(tmp_path):
     assert res.exit_code != 0 and "expected 'hinge' or 'mjx'" in res.output
 
 
-# MJX on this CPU: ~20 s to compile the three-controller rollout, then ~20,000 steps/s, so a 0.5 s
+# MJX on a 2-core CPU: ~20 s to compile the three-controller rollout, then ~20,000 steps/s, so a 0.5 s
 # horizon keeps the test well under a minute; it checks the files and the mapping of the records.
 _MJX_T_MAX = 0.5
 

@@ -154,7 +154,8 @@ FORBIDDEN = {
 _PATTERN = re.compile("|".join(f"(?P<{k.replace(' ', '_')}>{v})" for k, v in FORBIDDEN.items()), re.I)
 
 _TEXT = {".md", ".py", ".toml", ".sh", ".txt", ".html", ".log", ".json", ".csv", ".js", ".css", ""}
-AREAS = ["README.md", "CHANGELOG.md", "docs", "uavland_jax", "sweeps", "tunes", "reports"]
+AREAS = ["README.md", "CHANGELOG.md", "docs", "uavland_jax", "sweeps", "tunes", "reports", "benchmarks",
+         "environments", ".ci"]
 
 
 def _files(area):

@@ -3,7 +3,7 @@ MuJoCo C reference with a moving deck, wind, limits and sensing, how exactly the
 deck, the deck at rest against the fixed base, and the hinge level against the MJX level.
 
 MJX on the CPU compiles slowly, so every MJX run here is one member of ONE lax.map batch (one
-program: moving base, wind, limits, sensing, observer), flown once per session over a short horizon.
+program: moving base, wind, limits, sensing, observer), flown once per pytest process over a short horizon.
 """
 
 import jax

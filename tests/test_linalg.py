@@ -47,7 +47,7 @@ def test_loop_vmap_jit():
 
 @pytest.mark.slow
 def test_concurrent_batched_solves_do_not_deadlock():
-    # four independent batched inv/solve in one program hung with jnp.linalg on this CPU (module
+    # four independent batched inv/solve in one program hung with jnp.linalg on a 2-core CPU (module
     # docstring); with linalg they must finish. Run in a subprocess so a hang is a timeout, not a stuck suite.
     code = textwrap.dedent("""
         import jax, jax.numpy as jnp, numpy as np
