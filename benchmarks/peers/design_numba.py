@@ -27,6 +27,7 @@ NMAX = 8
 
 @njit(cache=True, nogil=True, error_model="numpy")
 def _mm(A, B):
+    """A @ B for small C-contiguous matrices (loops: one instantiation, quick to compile)."""
     n, k = A.shape
     m = B.shape[1]
     C = np.zeros((n, m))

@@ -32,7 +32,7 @@ import numpy as np
 from numba import cfunc, njit, types
 
 from benchmarks.peers._ptr import address, f64_view, load_i64, void_ptr
-from benchmarks.peers.design_numba import _solve  # the same partial-pivoting elimination
+from benchmarks.peers.design_numba import _mm, _solve  # the same loops and partial-pivoting elimination
 from uavland_jax.arm import model as arm_model
 from uavland_jax.arm.control import ArmGains, OuterGains
 from uavland_jax.arm.scenario import coerce, moves
@@ -59,21 +59,6 @@ MAGIC_VALUE = 20260.5
 SCRATCH = NV * NV + 4 * 3 * NV  # M, jacp, jacr (EE), cp, cr (UAV CM)
 
 _TILT_MAX = float(np.radians(MAX_TILT_DEG))
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def _mm(A, B):
-    """A @ B for small C-contiguous matrices (loops: one instantiation, quick to compile)."""
-    n, k = A.shape
-    m = B.shape[1]
-    C = np.zeros((n, m))
-    for i in range(n):
-        for j in range(m):
-            acc = 0.0
-            for r in range(k):
-                acc += A[i, r] * B[r, j]
-            C[i, j] = acc
-    return C
 
 
 @njit(cache=True, nogil=True, error_model="numpy")
