@@ -1,5 +1,8 @@
 """MJX closed loop against the MuJoCo C reference, loop == lax.map == vmap, statuses."""
 
+import subprocess
+import sys
+
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -103,6 +106,13 @@ def test_vmap_matches_mujoco_c():
         tr = rollout_c(Plant.ardrone(l=float(plant.l[k])), OuterGains(outer.K[k], outer.use_cm[k]), 0.002)
         np.testing.assert_allclose(np.asarray(rec.qpos[k]), tr.qpos, rtol=0, atol=_QPOS_ATOL)
         np.testing.assert_allclose(np.asarray(rec.ctrl[k]), tr.ctrl, rtol=0, atol=_CTRL_ATOL)
+
+
+def test_importing_the_mjx_levels_prints_nothing():
+    """MJX's notice that its optional Warp backend is absent stays out of the package's output."""
+    code = "import uavland_jax.arm.rollout, uavland_jax.environment.mjx_level, uavland_jax.cli"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout == "", out.stdout
 
 
 def test_system_is_built_once_and_batch_mode_is_checked():

@@ -27,10 +27,10 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pandas as pd
-from mujoco import mjx
 
 from uavland_jax import episode
 from uavland_jax.arm import model as arm_model
+from uavland_jax.arm._mjx_import import mjx
 from uavland_jax.arm.control import (
     ArmGains,
     CtrlState,
@@ -118,8 +118,8 @@ def system(dt_sim: float = 1e-3, dtype: str = "float64"):
     data.qpos[:] = arm_model.home_qpos(mj)
     mujoco.mj_forward(mj, data)
     with jax.ensure_compile_time_eval():
-        mx = _cast(mjx.put_model(mj), jnp.dtype(dtype))
-        d0 = _cast(mjx.put_data(mj, data), jnp.dtype(dtype))
+        mx = _cast(mjx.put_model(mj, impl="jax"), jnp.dtype(dtype))
+        d0 = _cast(mjx.put_data(mj, data, impl="jax"), jnp.dtype(dtype))
     return mj, mx, arm_model.ids(mj), d0
 
 

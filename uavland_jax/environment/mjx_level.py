@@ -77,10 +77,10 @@ import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
-from mujoco import mjx
 
 from uavland_jax import episode, hinge
 from uavland_jax.arm import model as arm_model
+from uavland_jax.arm._mjx_import import mjx
 from uavland_jax.arm.control import (
     ArmGains,
     CtrlState,
@@ -510,8 +510,8 @@ def system_env(dt_sim: float = 1e-3, dtype: str = "float64", moving_base: bool =
     mujoco.mj_forward(mj, data)
     i = arm_model.ids(mj)
     with jax.ensure_compile_time_eval():
-        mx = _cast(mjx.put_model(mj), jnp.dtype(dtype))
-        d0 = _cast(mjx.put_data(mj, data), jnp.dtype(dtype))
+        mx = _cast(mjx.put_model(mj, impl="jax"), jnp.dtype(dtype))
+        d0 = _cast(mjx.put_data(mj, data, impl="jax"), jnp.dtype(dtype))
     return mj, mx, i, d0, np.array(data.site_xpos[i.ee_site])
 
 
