@@ -209,10 +209,10 @@ def test_placement_loop_vmap_jit():
         "closed": lambda p: decoupling_gain(p, poles, "y").K,
     }
     for name, f in fns.items():
-        jt = jax.jit(f)(batch)  # the batched call
+        jf = jax.jit(f)  # the batched call, and below one design per call
+        jt = jf(batch)
         vm = jax.jit(jax.vmap(f))(batch.broadcast())
-        single = jax.jit(f)  # one compile, then one design per call
-        loop = np.stack([single(jax.tree.map(lambda x, i=i: x[i], batch.broadcast())) for i in range(6)])
+        loop = np.stack([jf(jax.tree.map(lambda x, i=i: x[i], batch.broadcast())) for i in range(6)])
         np.testing.assert_allclose(vm, jt, rtol=1e-10, atol=1e-12)
         np.testing.assert_allclose(loop, jt, rtol=1e-10, atol=1e-12)
         if name == "closed":  # op by op as well (most of this test's time for the other two)

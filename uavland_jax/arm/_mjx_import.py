@@ -16,9 +16,11 @@ import sys
 _NOTICES = ("Failed to import warp:", "Failed to import mujoco_warp:")
 
 _out = io.StringIO()
-with contextlib.redirect_stdout(_out):
-    from mujoco import mjx
-sys.stdout.write("".join(line for line in _out.getvalue().splitlines(keepends=True)
-                         if not line.startswith(_NOTICES)))
+try:
+    with contextlib.redirect_stdout(_out):
+        from mujoco import mjx
+finally:  # what the import printed, less the two notices, also when it raised
+    sys.stdout.write("".join(line for line in _out.getvalue().splitlines(keepends=True)
+                             if not line.startswith(_NOTICES)))
 
 __all__ = ["mjx"]

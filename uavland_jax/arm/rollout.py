@@ -114,13 +114,20 @@ def system(dt_sim: float = 1e-3, dtype: str = "float64"):
     tracer would leak into every later program.
     """
     mj = arm_model.build(dt_sim)
+    _, mx, d0 = at_home(mj, dtype)
+    return mj, mx, arm_model.ids(mj), d0
+
+
+def at_home(mj: mujoco.MjModel, dtype: str) -> tuple[mujoco.MjData, Any, Any]:
+    """(MjData at the home posture after `mj_forward`, its mjx.Model, its mjx.Data), the MJX pair
+    in MJX's JAX implementation with floats as `dtype`, built concretely even inside a trace."""
     data = mujoco.MjData(mj)
     data.qpos[:] = arm_model.home_qpos(mj)
     mujoco.mj_forward(mj, data)
     with jax.ensure_compile_time_eval():
         mx = _cast(mjx.put_model(mj, impl="jax"), jnp.dtype(dtype))
         d0 = _cast(mjx.put_data(mj, data, impl="jax"), jnp.dtype(dtype))
-    return mj, mx, arm_model.ids(mj), d0
+    return data, mx, d0
 
 
 class ArmLoop(NamedTuple):

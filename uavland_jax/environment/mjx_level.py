@@ -75,7 +75,6 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
-import mujoco
 import numpy as np
 
 from uavland_jax import episode, hinge
@@ -92,7 +91,7 @@ from uavland_jax.arm.control import (
     euler_angles,
 )
 from uavland_jax.arm.rollout import Metrics as ArmMetrics
-from uavland_jax.arm.rollout import _cast, batch_mode, sense
+from uavland_jax.arm.rollout import _cast, at_home, batch_mode, sense
 from uavland_jax.arm.scenario import arm_path, coerce, moves
 from uavland_jax.environment import deck as deck_mod
 from uavland_jax.environment import sensing as sensing_mod
@@ -505,13 +504,8 @@ class Record(NamedTuple):
 def system_env(dt_sim: float = 1e-3, dtype: str = "float64", moving_base: bool = True):
     """(MjModel, mjx.Model, Ids, initial mjx.Data at home, pivot at rest (3,) numpy) of the level."""
     mj = arm_model.build(dt_sim, moving_base)
-    data = mujoco.MjData(mj)
-    data.qpos[:] = arm_model.home_qpos(mj)
-    mujoco.mj_forward(mj, data)
+    data, mx, d0 = at_home(mj, dtype)
     i = arm_model.ids(mj)
-    with jax.ensure_compile_time_eval():
-        mx = _cast(mjx.put_model(mj, impl="jax"), jnp.dtype(dtype))
-        d0 = _cast(mjx.put_data(mj, data, impl="jax"), jnp.dtype(dtype))
     return mj, mx, i, d0, np.array(data.site_xpos[i.ee_site])
 
 
