@@ -8,7 +8,7 @@ import pytest
 from numerics_reference import mp_alpha, mp_charpoly, wide_spectrum_matrix
 
 import uavland_jax as ul
-from uavland_jax.stability import ALPHA_RTOL, charpoly, hurwitz, root_bound
+from uavland_jax.stability import ALPHA_RTOL, charpoly, closed_loop_charpoly, hurwitz, root_bound
 
 _verdict = jax.jit(lambda A: hurwitz(charpoly(A)))
 # The stated margin (docs/numerics.md): an eigenvalue with Re > STABILITY_MARGIN * rho(A) is never
@@ -92,6 +92,38 @@ def test_matrix_verdict_margin_on_wide_spectra(n, cond):
     ref = -np.linalg.eigvals(stable).real.max(-1)
     # the slowest mode is >= 1e-4 rho: its eigenvalue moves by ~cond eps ||A||, so ~1e-9 relative
     np.testing.assert_allclose(np.asarray(res.alpha), ref, rtol=1e-6)
+
+
+_closed_verdict = jax.jit(lambda A, B, K: hurwitz(closed_loop_charpoly(A, B, K)))
+
+
+@pytest.mark.parametrize("p", [1, 2])
+def test_closed_loop_verdict_margin_with_a_fast_open_loop(p):
+    # A = A_cl + B K with ||K|| = 1..1e4 rho(A_cl): the open loop is far faster than the closed loop
+    # A_cl, whose slow pair sits at Re = +delta rho (cond(V) = 1). The Markov form alone cancels
+    # open-loop coefficients ~||A||^k down to ~rho^k and called up to 30 % of these stable; the
+    # formed A - B K (chosen where ||A - B K|| < ||A||) resolves them
+    rng = np.random.default_rng(100 + p)
+    n = 5
+    mats, Bs, Ks, margins = [], [], [], []
+    for gain in np.repeat(10.0 ** np.arange(0, 5), 16):
+        delta = 10 ** rng.uniform(np.log10(STABILITY_MARGIN) + 1, -4)
+        D = np.zeros((n, n))
+        D[range(n - 2), range(n - 2)] = -(10 ** rng.uniform(-2, 0, n - 2))
+        D[-2:, -2:] = [[delta, 1.0], [-1.0, delta]]
+        Q, _ = np.linalg.qr(rng.normal(size=(n, n)))
+        B, K = rng.normal(size=(n, p)), gain * rng.normal(size=(p, n))
+        Acl = Q @ D @ Q.T
+        mats.append(Acl + B @ K)
+        Bs.append(B)
+        Ks.append(K)
+        lam = np.linalg.eigvals(Acl)
+        margins.append(lam.real.max() / np.abs(lam).max())
+    A, B, K = (jnp.asarray(np.stack(x)) for x in (mats, Bs, Ks))
+    assert np.all(np.asarray(margins) > STABILITY_MARGIN)
+    assert not np.any(np.asarray(_closed_verdict(A, B, K).stable))
+    # the AR.Drone's own closed loops (slow open loop, large K) are judged on the Markov form: see
+    # tests/test_numerics_placement.py
 
 
 def test_charpoly_against_50_digits_on_wide_spectra():

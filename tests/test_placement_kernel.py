@@ -171,10 +171,12 @@ def test_grouped_kernels_equal_one_kernel_per_problem():
         for f in ref._fields:
             g, r = getattr(got[name], f), getattr(ref, f)
             assert g.shape == r.shape and g.dtype == r.dtype, (name, f, g.shape, r.shape)
-            # pole_error is a relative residual at rounding level (~1e-16) for these placements: the
-            # grouped program may order its last operations differently, so it agrees to 1e-14 absolute
-            atol = 1e-14 if f == "pole_error" else 0
-            np.testing.assert_allclose(g, r, rtol=1e-13, atol=atol, err_msg=f"{name} {f}")
+            # pole_error is a relative residual at rounding level (1e-16..1e-13) for these placements:
+            # the grouped program may order (and fuse) its operations differently, so it agrees to
+            # 1e-12 absolute (measured 7.5e-14; POLE_TOL is 1e-6) and the rest to 1e-12 relative
+            # (measured 1.5e-13), far below what a mixed-up slot would give
+            atol = 1e-12 if f == "pole_error" else 0
+            np.testing.assert_allclose(g, r, rtol=1e-12, atol=atol, err_msg=f"{name} {f}")
     assert got["b"].K.shape == (5, 7, 1, 3) and got["c"].K.shape == (1, 3) and got["d"].K.shape == (2, 3, 2, 6)
 
 

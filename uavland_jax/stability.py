@@ -59,8 +59,8 @@ def charpoly(A: jax.Array) -> jax.Array:
     (`faddeev_leverrier`), whose error grows like eps (||A|| / rho)^n through Newton's identities.
     See docs/numerics.md, "Placement checks and stability verdicts".
 
-    For a closed loop A - B K, `closed_loop_charpoly(A, B, K)` is more accurate still: it never
-    forms A - B K, whose rounding alone can hide the placed polynomial when K is large.
+    For a closed loop A - B K, `closed_loop_charpoly(A, B, K)` is more accurate still: where K is
+    large it does not form A - B K, whose rounding alone can hide the placed polynomial.
 
     Args:
       A: (..., n, n) real, n >= 1 (static). float32 in, float32 out (the result dtype is A's,
@@ -81,7 +81,7 @@ def _charpoly(A: jax.Array) -> jax.Array:
 
 
 def closed_loop_charpoly(A: jax.Array, B: jax.Array, K: jax.Array) -> jax.Array:
-    """det(sI - A + B K) without forming A - B K, from the open loop and its Markov parameters.
+    """det(sI - A + B K) from the open loop and its Markov parameters, or from the formed A - B K.
 
     det(sI - A + B K) = a(s) det(I_p + K (sI - A)^-1 B) (Sylvester's determinant identity), with
     a = `charpoly(A)` and K (sI - A)^-1 B = sum_j H_j s^-(j+1), H_j = K A^j B (p x p). The
@@ -96,6 +96,13 @@ def closed_loop_charpoly(A: jax.Array, B: jax.Array, K: jax.Array) -> jax.Array:
     cancel in exact arithmetic). Here the error of c_k is about eps sum_j |a_(k-1-j)| |K| |A^j B|,
     linear in K (for p = 1): the AR.Drone coupled design at cond(ctrb) ~ 1e10 comes out right to
     1e-9 where the rounded A - B K has lost its c_3 at 5e-6 (docs/numerics.md).
+
+    The Markov form has its own weakness: where the open loop is much faster than the closed loop
+    (||A|| >> rho), the open-loop coefficients a_k ~ ||A||^k cancel against the K terms down to
+    ~rho^k. Its error bound is about eps C(n,k) ||A||^(k-1) (||A|| + k ||B K||), that of
+    `charpoly(A - B K)` about eps C(n,k) ||A - B K||^(k-1) (||A - B K|| + k (||A|| + ||B K||));
+    so both are computed and, lane by lane, the Markov form is returned where
+    ||A||_F <= ||A - B K||_F and the formed one elsewhere (the smaller bound for every k).
 
     Args:
       A: (..., n, n), B: (..., n, p), K: (..., p, n), real; batch dims broadcast. The result has
@@ -254,7 +261,20 @@ def closed_loop_charpoly_lanes(A: Mat, B: Mat, K: Mat, a: list[jax.Array] | None
     E = [[[zero + (1.0 if r == u else 0.0)] + [Hs[j][r][u] for j in range(n)] for u in range(p)]
          for r in range(p)]
     d = _series_det(E, n)
-    return [sum(a[k - j] * d[j] for j in range(k + 1)) for k in range(n + 1)]
+    markov = [sum(a[k - j] * d[j] for j in range(k + 1)) for k in range(n + 1)]
+    # The Markov form's error in c_k is about eps C(n,k) ||A||^(k-1) (||A|| + k ||B K||) (the open
+    # loop's coefficients, cancelled by the K terms), the formed matrix's about
+    # eps C(n,k) ||A - B K||^(k-1) (||A - B K|| + k (||A|| + ||B K||)) (its rounded entries): with
+    # ||B K|| common to both, the smaller of ||A|| and ||A - B K|| picks the smaller bound for every k
+    Acl = [[A[i][j] - sum(B[i][u] * K[u][j] for u in range(p)) for j in range(n)] for i in range(n)]
+    formed = hessenberg_charpoly_lanes(Acl)
+    use_markov = _frob2(A) <= _frob2(Acl)
+    return [jnp.where(use_markov, x, y) for x, y in zip(markov, formed, strict=True)]
+
+
+def _frob2(A: Mat) -> jax.Array:
+    """Squared Frobenius norm of a lanes matrix."""
+    return sum(x * x for row in A for x in row)
 
 
 def _square(A, fn: str, name: str) -> jax.Array:

@@ -77,9 +77,9 @@ class Placement(NamedTuple):
     Attributes:
       K: (..., p, n) gain for u = -K xi, closed loop A - B K.
       coeffs_requested: (..., n + 1) real monic polynomial of the requested poles.
-      coeffs_achieved: (..., n + 1) characteristic polynomial of A - B K, from the open loop and
-        the Markov parameters K A^j B (`stability.closed_loop_charpoly`), never from the rounded
-        A - B K.
+      coeffs_achieved: (..., n + 1) characteristic polynomial of A - B K
+        (`stability.closed_loop_charpoly`): from the open loop and the Markov parameters K A^j B
+        where ||A|| <= ||A - B K||, from the formed A - B K where the open loop is the faster.
       pole_error: (...,) max_k |c_a,k - c_r,k| rho^-k / max_k |c_r,k| rho^-k with rho the largest
         requested pole modulus: a scale-free relative error of the achieved polynomial.
       ctrb: (...,) controllability measure in [0, 1/n] (0 = uncontrollable): 1 / cond_F of the
@@ -195,7 +195,8 @@ def diagnose(A: jax.Array, B: jax.Array, K: jax.Array, poles: jax.Array,
     """Check a gain K against the requested poles and classify it (never raises on values).
 
     The achieved polynomial is `stability.closed_loop_charpoly(A, B, K)` (open loop and Markov
-    parameters, A - B K never formed); alpha and stable are Routh-Hurwitz on it (`hurwitz`).
+    parameters, or the formed A - B K where that has the smaller norm); alpha and stable are
+    Routh-Hurwitz on it (`hurwitz`).
 
     Args:
       A: (..., n, n), B: (..., n, p), K: (..., p, n) real; poles: (..., n) requested, real or

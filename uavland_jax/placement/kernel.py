@@ -19,12 +19,12 @@ see docs/performance.md; Triton compiles one kernel.)
 
 Same algorithms as `placement.acker` / `placement.diagnose` (Ackermann with Gauss-Jordan and
 partial pivoting, the achieved polynomial from the open loop's (Householder-Hessenberg and La
-Budde, `stability.charpoly`) and the Markov parameters K A^j B (`stability.closed_loop_charpoly`,
-the very same lane functions), the equilibrated controllability measure, Routh-Hurwitz with a
-geometric-then-arithmetic bisection of the decay rate), so the results agree to rounding
-(tested against the XLA path and python-control). One difference in the order of operations:
-K = q^T phi(A) is evaluated by Horner on the row vector q^T (n vector-matrix products) rather than
-on the matrix phi(A).
+Budde, `stability.charpoly`) and the Markov parameters K A^j B, or of the formed A - B K where
+||A - B K|| < ||A|| (`stability.closed_loop_charpoly`, the very same lane functions), the
+equilibrated controllability measure, Routh-Hurwitz with a geometric-then-arithmetic bisection of
+the decay rate), so the results agree to rounding (tested against the XLA path and
+python-control). One difference in the order of operations: K = q^T phi(A) is evaluated by Horner
+on the row vector q^T (n vector-matrix products) rather than on the matrix phi(A).
 
 On the CPU the kernel runs in Pallas' interpreter (what the tests check); `backend="xla"` stays the
 CPU default (`controllers.design`).
@@ -193,8 +193,8 @@ def placement_lanes(A: Mat, B: Mat, re: list[Vec], im: list[Vec], K: Mat | None 
         for k in range(1, n + 1):
             r = [sum(r[i] * A[i][j] for i in range(n)) + requested[k] * q[j] for j in range(n)]
         K = [r]
-    # the open loop's polynomial and the Markov parameters K A^j B, as `diagnostics.diagnose`
-    # (`stability.closed_loop_charpoly`): A - B K is never formed
+    # the open loop's polynomial and the Markov parameters K A^j B, or the formed A - B K where
+    # that has the smaller norm, as `diagnostics.diagnose` (`stability.closed_loop_charpoly`)
     achieved = closed_loop_charpoly_lanes(A, B, K, cols=cols)
     rho = _max([jnp.sqrt(a * a + b * b) for a, b in zip(re, im, strict=True)])
     rho = jnp.where(rho > 0, rho, 1.0)

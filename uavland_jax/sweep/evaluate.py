@@ -97,7 +97,7 @@ def linear_columns(space: DesignSpace, case: Case, params: dict[str, jax.Array],
         stable_all = jnp.ones(ok.shape, dtype=bool)
         for axis, pl in d.placements.items():
             A, B = model_fn(plant_eval, axis, model_eval)
-            h = hurwitz(closed_loop_charpoly(A, B, pl.K))  # A - B K never formed: see its docstring
+            h = hurwitz(closed_loop_charpoly(A, B, pl.K))  # the more accurate of two forms: see its docstring
             cols[f"alpha_eval_{axis}"] = h.alpha
             cols[f"stable_eval_{axis}"] = h.stable
             stable_all = stable_all & h.stable
