@@ -189,6 +189,34 @@ def test_single_input_place_with_repeated_poles_is_ackermann():
     np.testing.assert_array_equal(res.K, ref.K)
 
 
+def test_two_input_place_with_repeated_poles_places_them():
+    # lam_3 = lam_4 on the decoupling model's zero states j = 3 (omega) and 4 (angle), which are
+    # equivalent on the kernel (angle' = omega), gave W singular and a gain of ~1e17 reported as
+    # complex_gain, pole_error or nonfinite; a triple pole, a six-fold one (at most m = 2
+    # eigenvectors: chains of three) and a repeated conjugate pair likewise. Checked on the exact
+    # 50-digit polynomial of the float gain, 12 plants of the AR.Drone neighbourhood
+    count = 12
+    plants = neighbourhood(count, seed=23)
+    rng = np.random.default_rng(24)
+    lam = -(10 ** rng.uniform(0, 1.3, (count, 6))) + 0j
+    patterns = [lambda p: p.__setitem__(3, p[2]), lambda p: p.__setitem__(slice(2, 5), p[2]),
+                lambda p: p.__setitem__(slice(None), p[0]),
+                lambda p: p.__setitem__(slice(None, 4), [-3 + 4j, -3 - 4j, -3 + 4j, -3 - 4j])]
+    for i in range(count):
+        patterns[i % len(patterns)](lam[i])
+    A, B = decoupling_model(plants, "x", "exact")
+    pl = _place(A, B, jnp.asarray(lam), PAPER_ZERO_STATES)
+    assert np.all(np.asarray(pl.ok)), [Reason(int(r)).name for r in np.asarray(pl.reason)]
+    A, B, K = (np.asarray(x) for x in (A, B, pl.K))
+    exact = np.stack([mp_charpoly(A[i], B[i], K[i]) for i in range(count)])
+    req = np.stack([np.poly(p).real for p in lam])
+    # repeated poles are placed as well as simple ones: the exact polynomial of the float gain
+    # within 1e-9 (root-scaled) of the requested one, as for the paper's poles
+    assert np.max(root_scaled_error(exact, req, np.abs(lam).max(-1))) < 1e-3 * POLE_TOL
+    # (the paper's lam_5 = lam_6 on j = 4 and 2 keeps two eigenvectors: test_placement.py's
+    # test_roppenecker_reproduces_38 and test_place_eigenvector_structure_of_37)
+
+
 # ---------------------------------------------------------------- the boundary
 
 

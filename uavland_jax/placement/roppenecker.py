@@ -36,9 +36,12 @@ def place(A: jax.Array, B: jax.Array, poles: jax.Array, zero_states) -> Placemen
 
     Repeated poles: with one input (m = 1) K is unique and (37) has no freedom to separate the
     eigenvectors of a repeated pole (W would be singular), so `place` hands single-input problems
-    to Ackermann's formula (`acker`), which allows repeated poles. With m >= 2 a repeated pole
-    needs distinct rows of `zero_states` (the paper's lam_5 = lam_6 has j = 4 and 2); equal rows
-    give equal columns of W, a singular W and a NONFINITE or POLE_ERROR design.
+    to Ackermann's formula (`acker`), which allows repeated poles. With m >= 2 a repeated pole gets
+    two eigenvectors where its rows of `zero_states` separate them (the paper's lam_5 = lam_6 has
+    j = 4 and 2). Where they do not (equal rows, or rows equivalent on the kernel, such as the
+    decoupling model's omega and angle, j = 3 and 4, for lam_3 = lam_4), the second vector is
+    the next of a Jordan chain (`_jordan_chains`), so the design still places every pole, with a
+    non-diagonalisable closed loop on that pole.
 
     Args:
       A: (..., n, n). B: (..., n, m) with m >= 1, real.
@@ -77,6 +80,7 @@ def place(A: jax.Array, B: jax.Array, poles: jax.Array, zero_states) -> Placemen
                          jnp.broadcast_to(bottom, (*batch, n, m, size))], axis=-2)
     rhs = jnp.zeros((size,), dtype=jnp.complex128).at[-1].set(1.0)
     z = linalg.solve(D, jnp.broadcast_to(rhs, (*batch, n, size))[..., None])[..., 0]
+    z = _jordan_chains(D, poles, [z[..., i, :] for i in range(n)], n)
     W = jnp.swapaxes(z[..., :n], -1, -2)  # columns w_i
     P = jnp.swapaxes(z[..., n:], -1, -2)  # columns p_i
     # K = P W^-1  <=>  W^T K^T = P^T
@@ -84,6 +88,66 @@ def place(A: jax.Array, B: jax.Array, poles: jax.Array, zero_states) -> Placemen
     K = K_c.real
     imag = jnp.max(jnp.abs(K_c.imag), axis=(-2, -1)) / jnp.maximum(jnp.max(jnp.abs(K), axis=(-2, -1)), 1e-300)
     return diagnose(A, B, K, poles, complex_gain=imag >= _IMAG_TOL)
+
+
+def _jordan_chains(D: jax.Array, poles: jax.Array, z: list[jax.Array], n: int) -> jax.Array:
+    """Replace the eigenvectors of a repeated pole that its zero states cannot separate by chain vectors.
+
+    z[i] = (w_i, p_i) solves [D_i; c^T] z = e. The eigenvectors of one pole lie in the kernel of
+    (lam I - A | B), of dimension m, so at most m of them are independent; and two zero-state rows
+    may be equivalent on that kernel (a state and its derivative: angle' = omega, so
+    w_omega = lam w_angle and "omega = 0" is "angle = 0"). Where z[i] lies in the span of the
+    earlier eigenvectors of the same pole (W would be singular), the next vector of a Jordan chain
+    is solved instead: (lam_i I - A) w' + B p' = -w_e, e_j^T w' = 0, c^T z' = 0, so that
+    (A - B K) w' = lam_i w' + w_e with K w' = p', and K = P W^-1 still places every pole (the
+    closed loop is not diagonalisable on that pole). w_e is the end of the shortest chain of that
+    pole so far, so a pole of multiplicity r on m inputs gets m chains of about r / m vectors (the
+    Jordan structure that equal controllability indices allow).
+    """
+    batch, size = z[0].shape[:-1], z[0].shape[-1]
+    poles = jnp.broadcast_to(poles, (*batch, n))
+    scale = jnp.maximum(jnp.max(jnp.abs(poles), axis=-1), 1e-300)
+    out, q, is_eig, length, end = [], [], [], [], []
+    for i in range(n):
+        dup = [jnp.abs(poles[..., i] - poles[..., k]) <= _REPEAT_TOL * scale for k in range(i)]
+        # Gram-Schmidt of z[i] against the earlier eigenvectors of the same pole
+        r = z[i]
+        for k in range(i):
+            use = (dup[k] & is_eig[k])[..., None]
+            r = r - jnp.where(use, q[k] * jnp.sum(jnp.conj(q[k]) * r, axis=-1, keepdims=True), 0.0)
+        rnorm = jnp.linalg.norm(r, axis=-1)
+        need = rnorm <= _REPEAT_TOL * jnp.linalg.norm(z[i], axis=-1)
+        # the shortest chain of the same pole (the earliest among equals)
+        best = jnp.full(batch, jnp.inf)
+        head = jnp.full(batch, -1)
+        start = jnp.zeros_like(z[i])
+        for k in range(i):
+            better = dup[k] & is_eig[k] & (length[k] < best)
+            best = jnp.where(better, length[k], best)
+            head = jnp.where(better, k, head)
+            start = jnp.where(better[..., None], end[k], start)
+        need = need & (head >= 0)
+        if i > 0:
+            rhs = jnp.concatenate([-start[..., :n], jnp.zeros((*batch, size - n), start.dtype)], axis=-1)
+            chain = linalg.solve(D[..., i, :, :], rhs[..., None])[..., 0]
+        else:
+            chain = z[i]
+        vec = jnp.where(need[..., None], chain, z[i])
+        for k in range(i):  # the chosen chain grows by one
+            grow = need & (head == k)
+            length[k] = jnp.where(grow, length[k] + 1, length[k])
+            end[k] = jnp.where(grow[..., None], vec, end[k])
+        out.append(vec)
+        is_eig.append(~need)
+        q.append(r / jnp.where(rnorm > 0, rnorm, 1.0)[..., None])
+        length.append(jnp.where(need, jnp.inf, 1.0))
+        end.append(vec)
+    return jnp.stack(out, axis=-2)
+
+
+# Relative closeness of two poles, and of their kernel vectors, below which `_jordan_chains` calls a
+# pole repeated and its eigenvector not separated (exact repeats agree to ~1e-13).
+_REPEAT_TOL = 1e-6
 
 
 def _zero_states(zero_states, n: int, m: int) -> np.ndarray:
