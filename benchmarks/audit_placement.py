@@ -47,6 +47,10 @@ def pole_sets(count: int, rng) -> dict[str, dict]:
     dec = np.concatenate([re[:, :1] + 1j * im, re[:, :1] - 1j * im, re[:, 2:] + 0j], axis=1)
     # coupled x, y have 5 poles: the pair and three real ones (a set closed under conjugation)
     sets["random"] = {"coupled": {"x": dec[:, :5], "y": dec[:, :5]}, "decoupling": {"x": dec, "y": dec}}
+    # repeated poles on zero states that cannot separate their eigenvectors (Jordan chains in `place`)
+    pair = dec.copy()
+    pair[:, 3] = pair[:, 2]
+    sets["repeated"] = {"decoupling": {"x": pair, "y": np.repeat(re[:, :1], 6, 1) + 0j}}
     return sets
 
 
