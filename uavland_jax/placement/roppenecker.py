@@ -12,6 +12,9 @@ from uavland_jax.placement.diagnostics import Placement, check_problem, diagnose
 
 # Above this relative imaginary part K is not the real gain of a conjugate-closed pole set.
 _IMAG_TOL = 1e-8
+# Relative closeness of two poles, and of their kernel vectors, below which `_jordan_chains` calls a
+# pole repeated and its eigenvector not separated (exact repeats agree to ~1e-13).
+_REPEAT_TOL = 1e-6
 
 
 def _normalisation_row(size: int) -> np.ndarray:
@@ -122,7 +125,7 @@ def _jordan_chains(D: jax.Array, poles: jax.Array, z: list[jax.Array], n: int) -
         head = jnp.full(batch, -1)
         start = jnp.zeros_like(z[i])
         for k in range(i):
-            better = dup[k] & is_eig[k] & (length[k] < best)
+            better = dup[k] & (length[k] < best)  # a chain vector's length is inf: never a head
             best = jnp.where(better, length[k], best)
             head = jnp.where(better, k, head)
             start = jnp.where(better[..., None], end[k], start)
@@ -143,11 +146,6 @@ def _jordan_chains(D: jax.Array, poles: jax.Array, z: list[jax.Array], n: int) -
         length.append(jnp.where(need, jnp.inf, 1.0))
         end.append(vec)
     return jnp.stack(out, axis=-2)
-
-
-# Relative closeness of two poles, and of their kernel vectors, below which `_jordan_chains` calls a
-# pole repeated and its eigenvector not separated (exact repeats agree to ~1e-13).
-_REPEAT_TOL = 1e-6
 
 
 def _zero_states(zero_states, n: int, m: int) -> np.ndarray:
