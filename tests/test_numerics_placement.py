@@ -162,8 +162,8 @@ def test_controllable_ten_state_two_input_is_not_called_uncontrollable():
     C = C / np.linalg.norm(C, axis=-1, keepdims=True)
     s = np.linalg.svd(C, compute_uv=False)
     np.testing.assert_allclose(m, 1 / np.sqrt(10 * np.sum(s**-2.0, -1)), rtol=1e-6)
-    # (Placing such a 10-state pair is not run here: Roppenecker's unrolled 10x10 program takes
-    # about a quarter of an hour to compile on a 2-core CPU.)
+    # (Placing such a 10-state pair is not run here: Roppenecker's program is unrolled over the
+    # poles, and for 10 states it did not finish compiling in 2 h 20 min on a 2-core CPU.)
 
 
 def test_uncontrollable_random_pairs_stay_below_tol():

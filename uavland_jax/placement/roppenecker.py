@@ -46,6 +46,9 @@ def place(A: jax.Array, B: jax.Array, poles: jax.Array, zero_states) -> Placemen
     the next of a Jordan chain (`_jordan_chains`), so the design still places every pole, with a
     non-diagonalisable closed loop on that pole.
 
+    The program is unrolled over the n poles, so its compile time grows steeply with n: about 14 s
+    for the 6-state decoupling design on a 2-core CPU, and more than two hours for 10 states.
+
     Args:
       A: (..., n, n). B: (..., n, m) with m >= 1, real.
       poles: (..., n) requested poles, closed under conjugation for a real K.
