@@ -46,7 +46,7 @@ def place(A: jax.Array, B: jax.Array, poles: jax.Array, zero_states) -> Placemen
     the next of a Jordan chain (`_jordan_chains`), so the design still places every pole, with a
     non-diagonalisable closed loop on that pole.
 
-    The program is unrolled over the n poles, so its compile time grows steeply with n: about 14 s
+    The program is unrolled over the n poles, so its compile time grows steeply with n: 12.6-13.9 s
     for the 6-state decoupling design on a 2-core CPU, and more than two hours for 10 states.
 
     Args:
