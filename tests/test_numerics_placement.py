@@ -162,8 +162,113 @@ def test_controllable_ten_state_two_input_is_not_called_uncontrollable():
     C = C / np.linalg.norm(C, axis=-1, keepdims=True)
     s = np.linalg.svd(C, compute_uv=False)
     np.testing.assert_allclose(m, 1 / np.sqrt(10 * np.sum(s**-2.0, -1)), rtol=1e-6)
-    # (Placing such a 10-state pair is not run here: Roppenecker's program is unrolled over the
-    # poles, and for 10 states it did not finish compiling in 2 h 20 min on a 2-core CPU.)
+
+
+# ---------------------------------------------------------------- more states than the paper's
+
+_TEN_ZERO_STATES = np.repeat(np.arange(5), 2)  # a conjugate pair (i, i + 1) shares its zero state
+_place_ten = jax.jit(lambda A, B, lam: place(A, B, lam, _TEN_ZERO_STATES))
+
+
+def _ten_state_pairs(count: int, seed: int):
+    """Random controllable 10-state, 2-input pairs with ||A|| ~ 300 and conjugate-closed stable
+    poles of moduli 1..30 (pairs at even positions), the regime where a polynomial from the
+    Hessenberg form loses the slow roots."""
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(count, 10, 10)) * 30
+    B = rng.normal(size=(count, 10, 2))
+    lam = np.zeros((count, 10), complex)
+    for i in range(count):
+        for k in range(0, 10, 2):
+            mag = 10 ** rng.uniform(0, 1.5, 2)
+            if rng.random() < 0.5:
+                z = mag[0] * np.exp(1j * rng.uniform(np.pi / 2 + 0.2, np.pi))
+                lam[i, k:k + 2] = z, np.conj(z)
+            else:
+                lam[i, k:k + 2] = -mag
+    return A, B, lam
+
+
+def _exact_errors(A, B, K, lam):
+    exact = np.stack([mp_charpoly(A[i], B[i], K[i]) for i in range(len(A))])
+    req = np.stack([np.poly(p).real for p in lam])
+    return root_scaled_error(exact, req, np.abs(lam).max(-1))
+
+
+def test_ten_state_two_input_place_is_judged_right():
+    # Roppenecker's formula and the checks above LANES_MAX states run as loops (they compiled in
+    # minutes unrolled); the polynomial from the Hessenberg form rejected 2 of the 39 right gains
+    # among these 40 as pole_error and called 2 unstable (alpha -0.008 and -0.26 for +1.09 and
+    # +0.77): with the eigenvalue judgement each verdict is that of the exact polynomial of the
+    # float gain, and its error is the exact one where the gain is moderate (the 40th has
+    # |K| ~ 5e5, exact error 4e-6: a bad gain, rightly rejected)
+    A, B, lam = _ten_state_pairs(40, seed=8)
+    pl = _place_ten(jnp.asarray(A), jnp.asarray(B), jnp.asarray(lam))
+    err = _exact_errors(A, B, np.asarray(pl.K), lam)
+    ok = np.asarray(pl.ok)
+    np.testing.assert_array_equal(ok, err < POLE_TOL)
+    assert ok.sum() == 39, [Reason(int(r)).name for r in np.asarray(pl.reason)]
+    good = err < 1e-2 * POLE_TOL
+    np.testing.assert_allclose(np.asarray(pl.pole_error)[good], err[good], rtol=0, atol=1e-2 * POLE_TOL)
+    Acl = A - B @ np.asarray(pl.K)
+    top = np.linalg.eigvals(Acl).real.max(-1)
+    np.testing.assert_allclose(np.asarray(pl.alpha)[good], -top[good], rtol=1e-9)
+
+
+def test_ten_state_wrong_gain_and_unstable_poles_are_caught():
+    A, B, lam = _ten_state_pairs(8, seed=81)
+    lam[:4, 9] = 0.5  # an unstable real pole requested (its partner at 8 stays real)
+    lam[:4, 8] = -3.0
+    pl = _place_ten(jnp.asarray(A), jnp.asarray(B), jnp.asarray(lam))
+    err = _exact_errors(A, B, np.asarray(pl.K), lam)
+    assert not np.any(np.asarray(pl.stable)[:4])
+    placed = err[:4] < POLE_TOL  # placed, hence unstable (the pole error comes first where not)
+    assert placed.sum() >= 3
+    np.testing.assert_array_equal(np.asarray(pl.reason)[:4], np.where(placed, Reason.UNSTABLE, Reason.POLE_ERROR))
+    np.testing.assert_allclose(np.asarray(pl.alpha)[:4][placed], -0.5, rtol=1e-6)
+    assert np.all(np.asarray(pl.ok)[4:])
+    K = np.asarray(pl.K)[4:] * (1 + 1e-5 * np.arange(1, 11))
+    res = diagnose(jnp.asarray(A[4:]), jnp.asarray(B[4:]), jnp.asarray(K), jnp.asarray(lam[4:]))
+    assert np.all(np.asarray(res.reason) == Reason.POLE_ERROR)
+    assert np.all(_exact_errors(A[4:], B[4:], K, lam[4:]) > POLE_TOL)
+
+
+def test_ten_state_repeated_poles():
+    # a double and a triple pole, a repeated conjugate pair, a ten-fold pole (chains of five on two
+    # inputs, genuinely ill-conditioned): every verdict agrees with the exact polynomial of the float gain
+    count = 12
+    rng = np.random.default_rng(12)
+    A, B, _ = _ten_state_pairs(count, seed=12)
+    lam = -(10 ** rng.uniform(0, 1.3, (count, 10))) + 0j
+    patterns = [lambda p: p.__setitem__(3, p[2]), lambda p: p.__setitem__(slice(2, 5), p[2]),
+                lambda p: p.__setitem__(slice(None, 4), [-3 + 4j, -3 - 4j, -3 + 4j, -3 - 4j]),
+                lambda p: p.__setitem__(slice(None), p[0])]
+    for i in range(count):
+        patterns[i % len(patterns)](lam[i])
+    pl = _place_ten(jnp.asarray(A), jnp.asarray(B), jnp.asarray(lam))
+    err = _exact_errors(A, B, np.asarray(pl.K), lam)
+    ok = np.asarray(pl.ok)
+    assert np.all(ok[np.arange(count) % 4 != 3]), [Reason(int(r)).name for r in np.asarray(pl.reason)]
+    np.testing.assert_array_equal(ok, err < POLE_TOL)
+    # a k-fold eigenvalue moves by ~eps^(1/k): the reported error is the exact one to ~3e-7 here
+    np.testing.assert_allclose(np.asarray(pl.pole_error), err, rtol=0, atol=0.5 * POLE_TOL)
+
+
+def test_looped_jordan_chains_match_the_unrolled(monkeypatch):
+    # the loop over the poles (above LANES_MAX) does the unrolled steps in the same order: same bits
+    from uavland_jax.placement import roppenecker
+
+    rng = np.random.default_rng(25)
+    lam = -(10 ** rng.uniform(0, 1.3, (8, 6))) + 0j
+    lam[0, 3] = lam[0, 2]
+    lam[1, 2:5] = lam[1, 2]
+    lam[2, :] = lam[2, 0]
+    lam[3, :4] = [-3 + 4j, -3 - 4j, -3 + 4j, -3 - 4j]
+    A, B = decoupling_model(neighbourhood(8, seed=26), "x", "exact")
+    ref = place(A, B, jnp.asarray(lam), PAPER_ZERO_STATES)
+    monkeypatch.setattr(roppenecker, "LANES_MAX", 0)
+    got = place(A, B, jnp.asarray(lam), PAPER_ZERO_STATES)
+    np.testing.assert_array_equal(np.asarray(got.K), np.asarray(ref.K))
 
 
 def test_uncontrollable_random_pairs_stay_below_tol():
@@ -275,6 +380,8 @@ def test_triangle_inequality_matches_mujoco():
     (lambda: ul.hurwitz(jnp.array([1.0 + 0j, 2.0])), r"hurwitz: expected real coeffs"),
     (lambda: ul.hurwitz(jnp.array([1.0])), r"n >= 1"),
     (lambda: diagnose(jnp.eye(3), jnp.ones((3, 1)), jnp.ones((1, 2)), -jnp.ones(3)), r"K of shape \(\.\.\., 1, 3\)"),
+    (lambda: placement_pallas_many({"big": (jnp.eye(8), jnp.ones((8, 1)), -jnp.ones(8), None)}),
+     r"up to 6 states .* found 8 in problem 'big'"),
 ])
 def test_boundary_messages(call, match):
     with pytest.raises(ValueError, match=match):

@@ -8,7 +8,16 @@ import pytest
 from numerics_reference import mp_alpha, mp_charpoly, wide_spectrum_matrix
 
 import uavland_jax as ul
-from uavland_jax.stability import ALPHA_RTOL, charpoly, closed_loop_charpoly, hurwitz, root_bound
+from uavland_jax.stability import (
+    ALPHA_RTOL,
+    LANES_MAX,
+    charpoly,
+    charpoly_loops,
+    closed_loop_charpoly,
+    closed_loop_charpoly_loops,
+    hurwitz,
+    root_bound,
+)
 
 _verdict = jax.jit(lambda A: hurwitz(charpoly(A)))
 # The stated margin (docs/numerics.md): an eigenvalue with Re > STABILITY_MARGIN * rho(A) is never
@@ -130,13 +139,29 @@ def test_charpoly_against_50_digits_on_wide_spectra():
     # relative to each coefficient's own scale e_k(|lam|) (the coefficient of prod (s + |lam_i|)):
     # Faddeev-LeVerrier missed the small-root coefficients here by orders
     rng = np.random.default_rng(4)
-    for n in (3, 6):
+    for n in (3, 6, 10):  # 10: the looped form (above LANES_MAX)
         for _ in range(10):
             A, lam = wide_spectrum_matrix(rng, n, rho=1e2, cond=10.0)
             ref = mp_charpoly(A)
             scale = np.poly(-np.abs(lam)).real
             got = np.asarray(charpoly(jnp.asarray(A)))
             np.testing.assert_array_less(np.abs(got - ref), 1e-10 * scale)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 6])
+def test_looped_charpolys_agree_with_the_lanes(n):
+    # the same algorithms as loops over arrays (used above LANES_MAX states): rounding apart, the
+    # coefficients of the lane code, relative to each coefficient's own scale e_k(|lam|)
+    rng = np.random.default_rng(40 + n)
+    A = np.stack([wide_spectrum_matrix(rng, n, rho=10.0, cond=10.0)[0] for _ in range(20)])
+    B, K = rng.normal(size=(20, n, 2)), rng.normal(size=(20, 2, n))
+    scale = np.stack([np.poly(-np.abs(np.linalg.eigvals(a))).real for a in A])
+    loops, lanes = np.asarray(charpoly_loops(jnp.asarray(A))), np.asarray(charpoly(jnp.asarray(A)))
+    np.testing.assert_array_less(np.abs(loops - lanes), 1e-12 * scale)
+    got = np.asarray(closed_loop_charpoly_loops(*(jnp.asarray(x) for x in (A, B, K))))
+    ref = np.asarray(closed_loop_charpoly(*(jnp.asarray(x) for x in (A, B, K))))
+    assert LANES_MAX >= n
+    np.testing.assert_allclose(got, ref, rtol=1e-11, atol=1e-11 * np.abs(ref).max())
 
 
 def test_eigfreq_damping_nan_gain_is_nan():

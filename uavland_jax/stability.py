@@ -21,6 +21,12 @@ from uavland_jax.linalg import matmul
 from uavland_jax.models import MODELS, _check
 from uavland_jax.plant import Plant
 
+# Up to this many states the characteristic polynomials run as unrolled per-entry code (the lane
+# functions, shared with the Pallas kernel); above it as loops over arrays (`charpoly_loops`),
+# whose program does not grow with n: the unrolled closed-loop form compiled in 3.5 s at 7 states,
+# 13 s at 8 and 43 s at 10 on a 2-core CPU (docs/numerics.md, "More states than the paper's").
+LANES_MAX = 6
+
 
 def faddeev_leverrier(A: jax.Array) -> tuple[jax.Array, jax.Array]:
     """Characteristic polynomial and adjugate polynomial of a batch of square matrices.
@@ -62,6 +68,10 @@ def charpoly(A: jax.Array) -> jax.Array:
     For a closed loop A - B K, `closed_loop_charpoly(A, B, K)` is more accurate still: where K is
     large it does not form A - B K, whose rounding alone can hide the placed polynomial.
 
+    Up to `LANES_MAX` states the code is unrolled per entry (shared with the Pallas kernel); above
+    it the same algorithm runs as loops over arrays (`charpoly_loops`), which compile in seconds
+    at any size.
+
     Args:
       A: (..., n, n) real, n >= 1 (static). float32 in, float32 out (the result dtype is A's,
         integers become float64): compute in float64 where the answer matters.
@@ -76,6 +86,8 @@ def charpoly(A: jax.Array) -> jax.Array:
 def _charpoly(A: jax.Array) -> jax.Array:
     # jitted: unrolled per-entry code is hundreds of small operations, slow to dispatch one by one
     n = A.shape[-1]
+    if n > LANES_MAX:
+        return charpoly_loops(A)
     lanes = [[A[..., i, j] for j in range(n)] for i in range(n)]
     return jnp.stack(hessenberg_charpoly_lanes(lanes), axis=-1)
 
@@ -128,6 +140,8 @@ def _closed_loop_charpoly(A: jax.Array, B: jax.Array, K: jax.Array) -> jax.Array
     dtype = jnp.result_type(A, B, K)
     if not jnp.issubdtype(dtype, jnp.floating):
         dtype = jnp.float64
+    if A.shape[-1] > LANES_MAX:
+        return closed_loop_charpoly_loops(A.astype(dtype), B.astype(dtype), K.astype(dtype))
 
     def lanes(X):
         X = jnp.broadcast_to(X.astype(dtype), (*batch, *X.shape[-2:]))
@@ -270,6 +284,113 @@ def closed_loop_charpoly_lanes(A: Mat, B: Mat, K: Mat, a: list[jax.Array] | None
     formed = hessenberg_charpoly_lanes(Acl)
     use_markov = _frob2(A) <= _frob2(Acl)
     return [jnp.where(use_markov, x, y) for x, y in zip(markov, formed, strict=True)]
+
+
+# ---------------------------------------------------------------- looped array form (large n)
+# The same algorithms on (..., n, n) arrays in `lax.fori_loop`s: the program does not grow with n,
+# where the unrolled lane code's compile time grows steeply with it. Used by `charpoly` and
+# `closed_loop_charpoly` above LANES_MAX states; agrees with the lane code to rounding (the sums
+# run in another order).
+
+
+def hessenberg_loops(A: jax.Array) -> jax.Array:
+    """`hessenberg_lanes` on a (..., n, n) array, one Householder reflector per loop step."""
+    n = A.shape[-1]
+    idx = jnp.arange(n)
+
+    def step(k, H):
+        col = jnp.take(H, k, axis=-1)  # (..., n), column k
+        x = jnp.where(idx > k, col, 0.0)
+        x0 = jnp.take(col, k + 1, axis=-1)
+        sigma = jnp.sqrt(jnp.sum(x * x, axis=-1))
+        sign = jnp.where(x0 >= 0, 1.0, -1.0).astype(sigma.dtype)
+        v = x + jnp.where(idx == k + 1, (sign * sigma)[..., None], 0.0)
+        vtv = 2.0 * sigma * (sigma + jnp.abs(x0))  # = ||v||^2
+        beta = jnp.where(vtv > 0, 2.0 / jnp.where(vtv > 0, vtv, 1.0), 0.0)
+        # left, on columns k+1..: H <- (I - beta v v^T) H
+        w = beta[..., None] * jnp.sum(v[..., :, None] * H, axis=-2)
+        H = H - jnp.where(idx > k, v[..., :, None] * w[..., None, :], 0.0)
+        # column k: the reflector maps x to -sign sigma e_1 exactly
+        newcol = jnp.where(idx == k + 1, (-sign * sigma)[..., None], jnp.where(idx > k + 1, 0.0, col))
+        H = jnp.where((idx == k) & (vtv > 0)[..., None, None], newcol[..., :, None], H)
+        # right, every row: H <- H (I - beta v v^T)
+        u = beta[..., None] * jnp.sum(H * v[..., None, :], axis=-1)
+        return H - u[..., :, None] * v[..., None, :]
+
+    return jax.lax.fori_loop(0, max(n - 2, 0), step, A)
+
+
+def labudde_loops(H: jax.Array) -> jax.Array:
+    """`labudde_lanes` on a (..., n, n) upper Hessenberg array: (..., n + 1) descending coefficients.
+
+    P[..., r, k] holds the coefficient of s^k of p_r (ascending, zero above degree r); step i
+    forms p_(i+1) = (s - h_ii) p_i - sum_(r < i) h_(r,i) (h_(r+1,r) .. h_(i,i-1)) p_r.
+    """
+    n = H.shape[-1]
+    batch = H.shape[:-2]
+    idx = jnp.arange(n + 1)
+    r_idx = jnp.arange(n)
+    sub = jnp.concatenate([jnp.diagonal(H, offset=-1, axis1=-2, axis2=-1),
+                           jnp.ones((*batch, 1), H.dtype)], axis=-1)  # h_(t+1,t), t = 0 .. n-1 (last: pad)
+    P = jnp.zeros((*batch, n + 1, n + 1), H.dtype).at[..., 0, 0].set(1.0)
+
+    def step(i, P):
+        p_i = jnp.take(P, i, axis=-2)  # (..., n + 1)
+        h_col = jnp.take(H, i, axis=-1)  # h_(r,i)
+        h_ii = jnp.take(h_col, i, axis=-1)
+        # prod_(t = r .. i-1) h_(t+1,t) for r < i: suffix products of the subdiagonal below i
+        s = jnp.where(r_idx < i, sub, 1.0)
+        suffix = jnp.flip(jnp.cumprod(jnp.flip(s, -1), axis=-1), -1)  # prod_(t >= r) s_t
+        coef = jnp.where(r_idx < i, h_col * suffix, 0.0)  # (..., n)
+        nxt = (jnp.concatenate([jnp.zeros((*batch, 1), H.dtype), p_i[..., :-1]], axis=-1)
+               - h_ii[..., None] * p_i - jnp.sum(coef[..., :, None] * P[..., :n, :], axis=-2))
+        return jnp.where((idx == i + 1)[:, None], nxt[..., None, :], P)
+
+    P = jax.lax.fori_loop(0, n, step, P)
+    return jnp.flip(P[..., n, :], axis=-1)
+
+
+def charpoly_loops(A: jax.Array) -> jax.Array:
+    """`hessenberg_charpoly_lanes` on a (..., n, n) array, looped: (..., n + 1) descending."""
+    return labudde_loops(hessenberg_loops(A))
+
+
+def _series_mul(x: jax.Array, y: jax.Array) -> jax.Array:
+    """Product of two power series (..., N) truncated to N terms (a lower-triangular Toeplitz product)."""
+    N = x.shape[-1]
+    k, i = np.arange(N)[:, None], np.arange(N)[None, :]
+    T = jnp.where(jnp.asarray(k >= i), jnp.take(y, jnp.asarray(np.clip(k - i, 0, N - 1)), axis=-1), 0.0)
+    return jnp.sum(T * x[..., None, :], axis=-1)
+
+
+def closed_loop_charpoly_loops(A: jax.Array, B: jax.Array, K: jax.Array) -> jax.Array:
+    """`closed_loop_charpoly_lanes` on arrays (batch dims broadcast to one shape), looped."""
+    import itertools
+
+    batch = jnp.broadcast_shapes(A.shape[:-2], B.shape[:-2], K.shape[:-2])
+    A, B, K = (jnp.broadcast_to(X, (*batch, *X.shape[-2:])) for X in (A, B, K))
+    n, p = A.shape[-1], B.shape[-1]
+    a = charpoly_loops(A)
+
+    def power(X, _):  # X = A^j B -> (A^(j+1) B, H_j = K A^j B)
+        return matmul(A, X), matmul(K, X)
+
+    _, Hs = jax.lax.scan(power, B, None, length=n)  # (n, ..., p, p)
+    Hs = jnp.moveaxis(Hs, 0, -1)  # (..., p, p, n)
+    eye = jnp.eye(p, dtype=A.dtype)[..., None]
+    E = jnp.concatenate([jnp.broadcast_to(eye, (*Hs.shape[:-1], 1)), Hs], axis=-1)  # series in 1/s, n + 1 terms
+    d = None
+    for perm in itertools.permutations(range(p)):  # Leibniz (p! products; p <= 3 here)
+        sign = (-1.0) ** sum(perm[i] > perm[j] for i in range(p) for j in range(i + 1, p))
+        term = E[..., 0, perm[0], :]
+        for r in range(1, p):
+            term = _series_mul(term, E[..., r, perm[r], :])
+        d = sign * term if d is None else d + sign * term
+    markov = _series_mul(d, a)
+    Acl = A - matmul(B, K)
+    formed = charpoly_loops(Acl)
+    use_markov = jnp.sum(A * A, axis=(-2, -1)) <= jnp.sum(Acl * Acl, axis=(-2, -1))
+    return jnp.where(use_markov[..., None], markov, formed)
 
 
 def _frob2(A: Mat) -> jax.Array:

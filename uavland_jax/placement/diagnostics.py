@@ -9,7 +9,13 @@ import jax
 import jax.numpy as jnp
 
 from uavland_jax import linalg
-from uavland_jax.stability import closed_loop_charpoly, hurwitz_columns, real_poly_from_roots
+from uavland_jax.stability import (
+    LANES_MAX,
+    closed_loop_charpoly,
+    hurwitz_columns,
+    poly_from_roots,
+    real_poly_from_roots,
+)
 
 # Relative error of the achieved characteristic polynomial (in root-scaled coefficients, see
 # `pole_error`) above which a design is rejected. Float64 Ackermann/Roppenecker on
@@ -80,13 +86,15 @@ class Placement(NamedTuple):
       coeffs_achieved: (..., n + 1) characteristic polynomial of A - B K
         (`stability.closed_loop_charpoly`): from the open loop and the Markov parameters K A^j B
         where ||A|| <= ||A - B K||, from the formed A - B K where the open loop is the faster.
+        Above `stability.LANES_MAX` states: `numpy.poly` of the eigenvalues of the formed A - B K.
       pole_error: (...,) max_k |c_a,k - c_r,k| rho^-k / max_k |c_r,k| rho^-k with rho the largest
         requested pole modulus: a scale-free relative error of the achieved polynomial.
       ctrb: (...,) controllability measure in [0, 1/n] (0 = uncontrollable): 1 / cond_F of the
         controllability matrix C with its columns, then its rows normalised (`ctrb_measure`),
         cond_F(C) = ||C||_F ||C^+||_F; for several inputs through the triangular factor of
         C^T = Q R.
-      alpha: (...,) [1/s] decay rate of the achieved closed loop, -max Re(lam), by Routh-Hurwitz.
+      alpha: (...,) [1/s] decay rate of the achieved closed loop, -max Re(lam), by Routh-Hurwitz
+        (above `stability.LANES_MAX` states from the eigenvalues).
       stable: (...,) bool, achieved closed loop Hurwitz.
       ok: (...,) bool, placed within `POLE_TOL`, controllable, stable, finite.
       reason: (...,) int32 `Reason` code, the first failing check in the order of `Reason`.
@@ -196,7 +204,8 @@ def diagnose(A: jax.Array, B: jax.Array, K: jax.Array, poles: jax.Array,
 
     The achieved polynomial is `stability.closed_loop_charpoly(A, B, K)` (open loop and Markov
     parameters, or the formed A - B K where that has the smaller norm); alpha and stable are
-    Routh-Hurwitz on it (`hurwitz`).
+    Routh-Hurwitz on it (`hurwitz`). Above `stability.LANES_MAX` states, where that polynomial
+    loses the slow roots, both come from the eigenvalues of A - B K (`_eigen_judgement`).
 
     Args:
       A: (..., n, n), B: (..., n, p), K: (..., p, n) real; poles: (..., n) requested, real or
@@ -218,11 +227,14 @@ def diagnose(A: jax.Array, B: jax.Array, K: jax.Array, poles: jax.Array,
 def _diagnose(A: jax.Array, B: jax.Array, K: jax.Array, poles: jax.Array, complex_gain: jax.Array) -> Placement:
     # jitted: the unrolled per-entry code is hundreds of small operations, slow to run one by one
     requested, asym = real_poly_from_roots(poles)
-    achieved = closed_loop_charpoly(A, B, K)
+    if A.shape[-1] > LANES_MAX:
+        achieved, hz = _eigen_judgement(A, B, K)
+    else:
+        achieved = closed_loop_charpoly(A, B, K)
+        hz = hurwitz_columns(list(jnp.moveaxis(achieved, -1, 0)))
     rho = jnp.max(jnp.abs(poles), axis=-1)
     err = pole_error(achieved, requested, rho)
     ctrb = ctrb_measure(A, B)
-    hz = hurwitz_columns(list(jnp.moveaxis(achieved, -1, 0)))
     finite_in = (jnp.all(jnp.isfinite(A), axis=(-2, -1)) & jnp.all(jnp.isfinite(B), axis=(-2, -1))
                  & jnp.all(jnp.isfinite(poles), axis=-1))
     finite_out = jnp.all(jnp.isfinite(K), axis=(-2, -1)) & jnp.all(jnp.isfinite(achieved), axis=-1)
@@ -231,6 +243,27 @@ def _diagnose(A: jax.Array, B: jax.Array, K: jax.Array, poles: jax.Array, comple
         K=K, coeffs_requested=requested, coeffs_achieved=achieved, pole_error=err, ctrb=ctrb,
         alpha=hz[1], stable=hz[0], ok=reason == Reason.OK, reason=reason,
     )
+
+
+def _eigen_judgement(A: jax.Array, B: jax.Array, K: jax.Array) -> tuple[jax.Array, tuple[jax.Array, jax.Array]]:
+    """(achieved polynomial, (stable, alpha)) from the eigenvalues of the formed A - B K, for more
+    than `stability.LANES_MAX` states.
+
+    There the polynomial from the Hessenberg form (`closed_loop_charpoly`) is accurate only to
+    eps times the coefficients of the polynomial of |H|, which, with ten poles spread over a decade
+    or more in a matrix of norm ~50 rho, is not enough: it rejected correct gains and moved a slow
+    root into the right half-plane (docs/numerics.md). A backward-stable eigenvalue routine (LAPACK's
+    QR iteration on the CPU) gives each eigenvalue to about eps ||A - B K|| times its condition
+    number, so `numpy.poly` of the eigenvalues and -max Re(lam) are right where the polynomial is
+    not. Not on the batch axis of a GPU design sweep: batched eigenvalues are slow there, and the
+    paper's systems (3 to 6 states) keep the eigenvalue-free path.
+    """
+    Acl = A - linalg.matmul(B, K)
+    finite = jnp.all(jnp.isfinite(Acl), axis=(-2, -1))
+    lam = jnp.linalg.eigvals(jnp.where(finite[..., None, None], Acl, 0.0))
+    achieved = jnp.where(finite[..., None], poly_from_roots(lam).real, jnp.nan)
+    top = jnp.max(lam.real, axis=-1)
+    return achieved, (finite & (top < 0), jnp.where(finite, -top, jnp.nan))
 
 
 def check_problem(fn: str, A, B, poles, K=None, zero_states=None) -> None:

@@ -41,7 +41,7 @@ from jax.experimental import pallas as pl
 from jax.experimental.pallas import triton as pltriton
 
 from uavland_jax.placement.diagnostics import Placement, Reason, classify
-from uavland_jax.stability import ITERATIONS, closed_loop_charpoly_lanes, hurwitz_columns
+from uavland_jax.stability import ITERATIONS, LANES_MAX, closed_loop_charpoly_lanes, hurwitz_columns
 
 BLOCK = 128  # designs per kernel instance (one per GPU thread with 4 warps)
 BISECTION = ITERATIONS  # as `stability.hurwitz`'s default
@@ -302,6 +302,10 @@ def placement_pallas_many(problems: dict[str, Problem], interpret: bool | None =
         poles = jnp.asarray(poles)
         K = None if K is None else jnp.asarray(K, jnp.float64)
         n, p = A.shape[-1], B.shape[-1]
+        if n > LANES_MAX:
+            raise ValueError(f"placement_pallas_many: the fused kernel serves up to {LANES_MAX} states "
+                             f"(stability.LANES_MAX), found {n} in problem {name!r}; use the XLA path "
+                             "(`place`, `acker`, `diagnose`), which judges larger systems by their eigenvalues")
         shapes = [A.shape[:-2], B.shape[:-2], poles.shape[:-1]] + ([K.shape[:-2]] if K is not None else [])
         batch = jnp.broadcast_shapes(*shapes)
         ins = _lanes(A, batch, 2) + _lanes(B, batch, 2)

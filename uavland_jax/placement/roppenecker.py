@@ -9,6 +9,7 @@ import numpy as np
 from uavland_jax import linalg
 from uavland_jax.placement.acker import acker
 from uavland_jax.placement.diagnostics import Placement, check_problem, diagnose
+from uavland_jax.stability import LANES_MAX
 
 # Above this relative imaginary part K is not the real gain of a conjugate-closed pole set.
 _IMAG_TOL = 1e-8
@@ -46,8 +47,11 @@ def place(A: jax.Array, B: jax.Array, poles: jax.Array, zero_states) -> Placemen
     the next of a Jordan chain (`_jordan_chains`), so the design still places every pole, with a
     non-diagonalisable closed loop on that pole.
 
-    The program is unrolled over the n poles, so its compile time grows steeply with n: 12.6-13.9 s
-    for the 6-state decoupling design on a 2-core CPU, and more than two hours for 10 states.
+    Up to `stability.LANES_MAX` (6) states the program is unrolled over the poles (the paper's
+    designs; 12.6-13.9 s to compile for the 6-state decoupling design on a 2-core CPU); above it
+    the Jordan-chain step runs as a loop over the poles (`_jordan_chains_loop`, the same steps in
+    the same order) and the checks of `diagnose` as loops or eigenvalues, so that 10 or 12 states
+    compile in seconds too (docs/numerics.md).
 
     Args:
       A: (..., n, n). B: (..., n, m) with m >= 1, real.
@@ -86,7 +90,10 @@ def place(A: jax.Array, B: jax.Array, poles: jax.Array, zero_states) -> Placemen
                          jnp.broadcast_to(bottom, (*batch, n, m, size))], axis=-2)
     rhs = jnp.zeros((size,), dtype=jnp.complex128).at[-1].set(1.0)
     z = linalg.solve(D, jnp.broadcast_to(rhs, (*batch, n, size))[..., None])[..., 0]
-    z = _jordan_chains(D, poles, [z[..., i, :] for i in range(n)], n)
+    if n > LANES_MAX:
+        z = _jordan_chains_loop(D, poles, z, n)
+    else:
+        z = _jordan_chains(D, poles, [z[..., i, :] for i in range(n)], n)
     W = jnp.swapaxes(z[..., :n], -1, -2)  # columns w_i
     P = jnp.swapaxes(z[..., n:], -1, -2)  # columns p_i
     # K = P W^-1  <=>  W^T K^T = P^T
@@ -149,6 +156,49 @@ def _jordan_chains(D: jax.Array, poles: jax.Array, z: list[jax.Array], n: int) -
         length.append(jnp.where(need, jnp.inf, 1.0))
         end.append(vec)
     return jnp.stack(out, axis=-2)
+
+
+def _jordan_chains_loop(D: jax.Array, poles: jax.Array, z: jax.Array, n: int) -> jax.Array:
+    """`_jordan_chains` as a loop over the poles (z (..., n, n + m), one row per pole), for large n:
+    the same steps on arrays masked to the earlier poles, so that the program does not grow with n."""
+    batch, size = z.shape[:-2], z.shape[-1]
+    poles = jnp.broadcast_to(poles, (*batch, n))
+    scale = jnp.maximum(jnp.max(jnp.abs(poles), axis=-1), 1e-300)
+    ks = jnp.arange(n)
+
+    def pole(i, carry):
+        out, q, is_eig, length, end = carry
+        zi = jnp.take(z, i, axis=-2)
+        earlier = ks < i
+        dup = earlier & (jnp.abs(jnp.take(poles, i, axis=-1)[..., None] - poles) <= _REPEAT_TOL * scale[..., None])
+
+        def project(k, r):  # modified Gram-Schmidt against the earlier eigenvectors of the same pole
+            qk = jnp.take(q, k, axis=-2)
+            use = (jnp.take(dup, k, axis=-1) & jnp.take(is_eig, k, axis=-1))[..., None]
+            return r - jnp.where(use, qk * jnp.sum(jnp.conj(qk) * r, axis=-1, keepdims=True), 0.0)
+
+        r = jax.lax.fori_loop(0, i, project, zi)
+        rnorm = jnp.linalg.norm(r, axis=-1)
+        # the shortest chain of the same pole, the earliest among equals (a chain vector's length is inf)
+        masked = jnp.where(dup, length, jnp.inf)
+        head = jnp.where(jnp.min(masked, axis=-1) < jnp.inf, jnp.argmin(masked, axis=-1), -1)
+        need = (rnorm <= _REPEAT_TOL * jnp.linalg.norm(zi, axis=-1)) & (head >= 0)
+        start = jnp.sum(jnp.where((ks == head[..., None])[..., None], end, 0.0), axis=-2)
+        rhs = jnp.concatenate([-start[..., :n], jnp.zeros((*batch, size - n), start.dtype)], axis=-1)
+        chain = linalg.solve(jnp.take(D, i, axis=-3), rhs[..., None])[..., 0]
+        vec = jnp.where(need[..., None], chain, zi)
+        grow = need[..., None] & (ks == head[..., None])  # the chosen chain grows by one
+        at_i = ks == i
+        length = jnp.where(grow, length + 1, length)
+        length = jnp.where(at_i, jnp.where(need, jnp.inf, 1.0)[..., None], length)
+        end = jnp.where((grow | at_i)[..., None], vec[..., None, :], end)
+        out = jnp.where(at_i[:, None], vec[..., None, :], out)
+        q = jnp.where(at_i[:, None], (r / jnp.where(rnorm > 0, rnorm, 1.0)[..., None])[..., None, :], q)
+        is_eig = jnp.where(at_i, ~need[..., None], is_eig)
+        return out, q, is_eig, length, end
+
+    init = (z, jnp.zeros_like(z), jnp.zeros((*batch, n), bool), jnp.full((*batch, n), jnp.inf), z)
+    return jax.lax.fori_loop(0, n, pole, init)[0]
 
 
 def _zero_states(zero_states, n: int, m: int) -> np.ndarray:
