@@ -19,6 +19,7 @@ from uavland_jax.placement import (
     decoupling_gain,
     diagnose,
     place,
+    placement_pallas,
     placement_pallas_many,
 )
 from uavland_jax.stability import closed_loop_charpoly
@@ -197,11 +198,11 @@ def _exact_errors(A, B, K, lam):
 
 def test_ten_state_two_input_place_is_judged_right():
     # Roppenecker's formula and the checks above LANES_MAX states run as loops (they compiled in
-    # minutes unrolled); the polynomial from the Hessenberg form rejected 2 of the 39 right gains
-    # among these 40 as pole_error and called 2 unstable (alpha -0.008 and -0.26 for +1.09 and
-    # +0.77): with the eigenvalue judgement each verdict is that of the exact polynomial of the
-    # float gain, and its error is the exact one where the gain is moderate (the 40th has
-    # |K| ~ 5e5, exact error 4e-6: a bad gain, rightly rejected)
+    # minutes unrolled); the polynomial from the Hessenberg form misjudged 3 or 4 of the 39 right
+    # gains among these 40 (pole_error, or unstable with alpha < 0 for alpha > 0.7; which ones
+    # depends on the rounding of the code generation): with the eigenvalue judgement each verdict
+    # is that of the exact polynomial of the float gain, and its error is the exact one where the
+    # gain is moderate (the 40th has |K| ~ 5e5 and an exact error above POLE_TOL: a bad gain)
     A, B, lam = _ten_state_pairs(40, seed=8)
     pl = _place_ten(jnp.asarray(A), jnp.asarray(B), jnp.asarray(lam))
     err = _exact_errors(A, B, np.asarray(pl.K), lam)
@@ -382,6 +383,7 @@ def test_triangle_inequality_matches_mujoco():
     (lambda: diagnose(jnp.eye(3), jnp.ones((3, 1)), jnp.ones((1, 2)), -jnp.ones(3)), r"K of shape \(\.\.\., 1, 3\)"),
     (lambda: placement_pallas_many({"big": (jnp.eye(8), jnp.ones((8, 1)), -jnp.ones(8), None)}),
      r"up to 6 states .* found 8 in problem 'big'"),
+    (lambda: placement_pallas(jnp.eye(8), jnp.ones((8, 1)), -jnp.ones(8)), r"up to 6 states .* found 8; use"),
 ])
 def test_boundary_messages(call, match):
     with pytest.raises(ValueError, match=match):

@@ -4,7 +4,8 @@ Why not `jnp.linalg.solve`/`inv`: on the CPU, XLA runs the batched LAPACK custom
 independent branches of one program concurrently, and that deadlocked here (2 cores, jax 0.10.2):
 a jitted function doing four batched 6x6 `inv`s and `solve`s on 2048 matrices hung in
 `block_until_ready` within 200 calls, every time; our full decoupling design (eight such calls)
-likewise. The matrices here are at most 8x8, so Gauss-Jordan elimination unrolled over the static
+likewise. The matrices here are small (8x8 for the paper's 6-state, two-input placement, up to
+14x14 where `place` is asked for 12 states), so Gauss-Jordan elimination unrolled over the static
 size is cheap, fuses into elementwise kernels on the GPU (where batched getrf of tiny matrices is
 slow), and never calls LAPACK.
 

@@ -295,6 +295,9 @@ def closed_loop_charpoly_lanes(A: Mat, B: Mat, K: Mat, a: list[jax.Array] | None
 
 def hessenberg_loops(A: jax.Array) -> jax.Array:
     """`hessenberg_lanes` on a (..., n, n) array, one Householder reflector per loop step."""
+    A = jnp.asarray(A)
+    if not jnp.issubdtype(A.dtype, jnp.floating):
+        A = A.astype(jnp.float64)
     n = A.shape[-1]
     idx = jnp.arange(n)
 

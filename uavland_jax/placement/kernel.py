@@ -303,8 +303,9 @@ def placement_pallas_many(problems: dict[str, Problem], interpret: bool | None =
         K = None if K is None else jnp.asarray(K, jnp.float64)
         n, p = A.shape[-1], B.shape[-1]
         if n > LANES_MAX:
-            raise ValueError(f"placement_pallas_many: the fused kernel serves up to {LANES_MAX} states "
-                             f"(stability.LANES_MAX), found {n} in problem {name!r}; use the XLA path "
+            where = f" in problem {name!r}" if name else ""
+            raise ValueError(f"placement_pallas: the fused kernel serves up to {LANES_MAX} states "
+                             f"(stability.LANES_MAX), found {n}{where}; use the XLA path "
                              "(`place`, `acker`, `diagnose`), which judges larger systems by their eigenvalues")
         shapes = [A.shape[:-2], B.shape[:-2], poles.shape[:-1]] + ([K.shape[:-2]] if K is not None else [])
         batch = jnp.broadcast_shapes(*shapes)
