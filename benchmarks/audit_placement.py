@@ -11,6 +11,12 @@ forms A - B K of the float gains in 50-digit arithmetic and counts
 
 Run: python benchmarks/audit_placement.py --plants 3000 [--kernel]  (about 1 ms of mpmath per
 axis and design: minutes for thousands of plants). Exit status 1 if either count is non-zero.
+
+With --states N (N even, above the paper's sizes: N > 6 is judged by eigenvalues), the same counts
+for `place` on random controllable N-state, 2-input pairs (`numerics_reference.random_place_problems`,
+--plants of them) instead of the neighbourhood:
+
+    python benchmarks/audit_placement.py --states 10 --plants 1000
 """
 
 from __future__ import annotations
@@ -25,11 +31,11 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
-from numerics_reference import mp_charpoly, neighbourhood, root_scaled_error  # noqa: E402
+from numerics_reference import mp_charpoly, neighbourhood, random_place_problems, root_scaled_error  # noqa: E402
 
 import uavland_jax as ul  # noqa: E402
 from uavland_jax.models import coupled_model, decoupling_model  # noqa: E402
-from uavland_jax.placement import POLE_TOL, Reason  # noqa: E402
+from uavland_jax.placement import POLE_TOL, Reason, place  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 
@@ -69,22 +75,37 @@ def audit(plants: ul.Plant, backends: tuple[str, ...], seed: int = 0) -> dict[st
                         pl = d.placements[ax]
                         A, B, K = (np.broadcast_to(np.asarray(x), (count, *x.shape[-2:])) for x in (A, B, pl.K))
                         lam = np.broadcast_to(np.asarray(poles[ax]), (count, np.shape(poles[ax])[-1]))
-                        req = np.stack([np.poly(p).real for p in lam])
-                        rho = np.abs(lam).max(-1)
-                        exact = np.stack([mp_charpoly(A[i], B[i], K[i]) for i in range(count)])
-                        err = root_scaled_error(exact, req, rho)
-                        stable = np.array([np.all(np.roots(c).real < 0) for c in exact])
-                        ok = np.asarray(pl.ok)
-                        false = (err < 0.1 * POLE_TOL) & stable & ~ok
-                        wrong = ok & (err > POLE_TOL)
-                        counts["designs"] += count
-                        counts["false_rejections"] += int(false.sum())
-                        counts["wrong_passes"] += int(wrong.sum())
-                        if false.any() or wrong.any():
-                            reasons = sorted({Reason(int(r)).name for r in np.asarray(pl.reason)[false | wrong]})
-                            print(f"{set_name} {controller} {model} {backend} {ax}: {int(false.sum())} false "
-                                  f"rejections, {int(wrong.sum())} wrong passes ({reasons}); "
-                                  f"exact errors {err[false | wrong][:3]}", flush=True)
+                        judge(counts, f"{set_name} {controller} {model} {backend} {ax}", A, B, K, lam, pl)
+    return counts
+
+
+def judge(counts: dict[str, int], label: str, A, B, K, lam, pl) -> None:
+    """Add one batch of designs to `counts`, against the 50-digit polynomials of the float gains."""
+    count = len(A)
+    req = np.stack([np.poly(p).real for p in lam])
+    rho = np.abs(lam).max(-1)
+    exact = np.stack([mp_charpoly(A[i], B[i], K[i]) for i in range(count)])
+    err = root_scaled_error(exact, req, rho)
+    stable = np.array([np.all(np.roots(c).real < 0) for c in exact])
+    ok = np.asarray(pl.ok)
+    false = (err < 0.1 * POLE_TOL) & stable & ~ok
+    wrong = ok & (err > POLE_TOL)
+    counts["designs"] += count
+    counts["false_rejections"] += int(false.sum())
+    counts["wrong_passes"] += int(wrong.sum())
+    if false.any() or wrong.any():
+        reasons = sorted({Reason(int(r)).name for r in np.asarray(pl.reason)[false | wrong]})
+        print(f"{label}: {int(false.sum())} false rejections, {int(wrong.sum())} wrong passes ({reasons}); "
+              f"exact errors {err[false | wrong][:3]}", flush=True)
+
+
+def audit_states(n: int, count: int, seed: int) -> dict[str, int]:
+    """`place` on `count` random controllable n-state, 2-input pairs, judged as `audit`."""
+    A, B, lam, J = random_place_problems(count, n, seed)
+    pl = jax.jit(lambda A, B, lam: place(A, B, lam, J))(jnp.asarray(A), jnp.asarray(B), jnp.asarray(lam))
+    counts = {"designs": 0, "false_rejections": 0, "wrong_passes": 0}
+    judge(counts, f"place {n} states", A, B, np.asarray(pl.K), lam, pl)
+    counts["ok"] = int(np.asarray(pl.ok).sum())
     return counts
 
 
@@ -93,9 +114,13 @@ def main() -> int:
     ap.add_argument("--plants", type=int, default=300)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--kernel", action="store_true", help="also audit the Pallas kernel backend")
+    ap.add_argument("--states", type=int, default=0, help="audit `place` on random N-state, 2-input pairs instead")
     args = ap.parse_args()
-    plants = neighbourhood(args.plants, args.seed)
-    counts = audit(plants, ("xla", "pallas") if args.kernel else ("xla",), args.seed)
+    if args.states:
+        counts = audit_states(args.states, args.plants, args.seed)
+    else:
+        plants = neighbourhood(args.plants, args.seed)
+        counts = audit(plants, ("xla", "pallas") if args.kernel else ("xla",), args.seed)
     print(counts)
     return int(counts["false_rejections"] > 0 or counts["wrong_passes"] > 0)
 

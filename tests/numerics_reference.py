@@ -99,3 +99,27 @@ def wide_spectrum_matrix(rng, n: int, rho: float = 1.0, unstable: float | None =
     U, _, Vt = np.linalg.svd(rng.normal(size=(n, n)))
     V = U @ np.diag(np.geomspace(1.0, cond, n)) @ Vt
     return V @ D @ np.linalg.inv(V), lam
+
+
+def random_place_problems(count: int, n: int, seed: int):
+    """Random controllable n-state, 2-input pairs (entries of A of standard deviation 30, so
+    ||A||_F ~ 30 n) and conjugate-closed stable poles
+    of moduli 1..30 (a pair or two real poles at each even position; n even), the regime above the
+    paper's sizes where a polynomial from the Hessenberg form loses the slow roots. Returns
+    (A (count, n, n), B (count, n, 2), poles (count, n) complex, zero_states (n,)): a pole pair
+    (i, i + 1) shares its zero state, so that K is real."""
+    if n % 2:
+        raise ValueError(f"random_place_problems: expected an even n, found {n}")
+    rng = np.random.default_rng(seed)
+    A = rng.normal(size=(count, n, n)) * 30
+    B = rng.normal(size=(count, n, 2))
+    lam = np.zeros((count, n), complex)
+    for i in range(count):
+        for k in range(0, n, 2):
+            mag = 10 ** rng.uniform(0, 1.5, 2)
+            if rng.random() < 0.5:
+                z = mag[0] * np.exp(1j * rng.uniform(np.pi / 2 + 0.2, np.pi))
+                lam[i, k:k + 2] = z, np.conj(z)
+            else:
+                lam[i, k:k + 2] = -mag
+    return A, B, lam, np.repeat(np.arange(n // 2), 2)

@@ -5,7 +5,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from numerics_reference import mp_charpoly, neighbourhood, root_scaled_error
+from numerics_reference import mp_charpoly, neighbourhood, random_place_problems, root_scaled_error
 
 import uavland_jax as ul
 from uavland_jax.models import coupled_model, decoupling_model
@@ -172,21 +172,7 @@ _place_ten = jax.jit(lambda A, B, lam: place(A, B, lam, _TEN_ZERO_STATES))
 
 
 def _ten_state_pairs(count: int, seed: int):
-    """Random controllable 10-state, 2-input pairs with ||A|| ~ 300 and conjugate-closed stable
-    poles of moduli 1..30 (pairs at even positions), the regime where a polynomial from the
-    Hessenberg form loses the slow roots."""
-    rng = np.random.default_rng(seed)
-    A = rng.normal(size=(count, 10, 10)) * 30
-    B = rng.normal(size=(count, 10, 2))
-    lam = np.zeros((count, 10), complex)
-    for i in range(count):
-        for k in range(0, 10, 2):
-            mag = 10 ** rng.uniform(0, 1.5, 2)
-            if rng.random() < 0.5:
-                z = mag[0] * np.exp(1j * rng.uniform(np.pi / 2 + 0.2, np.pi))
-                lam[i, k:k + 2] = z, np.conj(z)
-            else:
-                lam[i, k:k + 2] = -mag
+    A, B, lam, _ = random_place_problems(count, 10, seed)
     return A, B, lam
 
 
@@ -253,6 +239,21 @@ def test_ten_state_repeated_poles():
     np.testing.assert_array_equal(ok, err < POLE_TOL)
     # a k-fold eigenvalue moves by ~eps^(1/k): the reported error is the exact one to ~3e-7 here
     np.testing.assert_allclose(np.asarray(pl.pole_error), err, rtol=0, atol=0.5 * POLE_TOL)
+
+
+def test_rounding_imaginary_part_beside_a_right_real_gain_is_not_complex_gain(monkeypatch):
+    # 10-state pairs of the audit (benchmarks/audit_placement.py --states 10, seed 0) whose
+    # ill-conditioned W leaves an imaginary part above 1e-8 in K while the real part places the poles
+    from uavland_jax.placement import roppenecker
+
+    A, B, lam, J = random_place_problems(1000, 10, seed=0)
+    pick = [68, 390, 490, 550, 844, 876, 940, 962]
+    A, B, lam = A[pick], B[pick], lam[pick]
+    pl = place(jnp.asarray(A), jnp.asarray(B), jnp.asarray(lam), J)
+    assert np.all(np.asarray(pl.ok)), [Reason(int(r)).name for r in np.asarray(pl.reason)]
+    assert np.all(_exact_errors(A, B, np.asarray(pl.K), lam) < POLE_TOL)
+    monkeypatch.setattr(roppenecker, "POLE_TOL", 0.0)  # the imaginary part alone decides
+    assert np.all(np.asarray(place(jnp.asarray(A), jnp.asarray(B), jnp.asarray(lam), J).reason) == Reason.COMPLEX_GAIN)
 
 
 def test_looped_jordan_chains_match_the_unrolled(monkeypatch):

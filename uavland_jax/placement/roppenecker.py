@@ -8,7 +8,7 @@ import numpy as np
 
 from uavland_jax import linalg
 from uavland_jax.placement.acker import acker
-from uavland_jax.placement.diagnostics import Placement, check_problem, diagnose
+from uavland_jax.placement.diagnostics import POLE_TOL, Placement, check_problem, diagnose, flag_complex_gain
 from uavland_jax.stability import LANES_MAX
 
 # Above this relative imaginary part K is not the real gain of a conjugate-closed pole set.
@@ -63,7 +63,9 @@ def place(A: jax.Array, B: jax.Array, poles: jax.Array, zero_states) -> Placemen
     Returns:
       Placement with K (..., m, n), always float64 (float32 inputs are promoted); K is the real
       part of the complex formula, and a relative imaginary part above 1e-8 (a conjugate pair of
-      poles whose eigenvectors the zero states do not pair up) is reported as COMPLEX_GAIN.
+      poles whose eigenvectors the zero states do not pair up) is reported as COMPLEX_GAIN where
+      the real part does not place the poles (`pole_error >= POLE_TOL`); beside a real part that
+      does, it is rounding of an ill-conditioned W and the design keeps its verdict.
     """
     check_problem("place", A, B, poles)
     n, m = jnp.shape(A)[-1], jnp.shape(B)[-1]
@@ -100,7 +102,11 @@ def place(A: jax.Array, B: jax.Array, poles: jax.Array, zero_states) -> Placemen
     K_c = jnp.swapaxes(linalg.solve(jnp.swapaxes(W, -1, -2), jnp.swapaxes(P, -1, -2)), -1, -2)
     K = K_c.real
     imag = jnp.max(jnp.abs(K_c.imag), axis=(-2, -1)) / jnp.maximum(jnp.max(jnp.abs(K), axis=(-2, -1)), 1e-300)
-    return diagnose(A, B, K, poles, complex_gain=imag >= _IMAG_TOL)
+    # an imaginary part that rounding leaves beside a real part that places the poles (an
+    # ill-conditioned W, more states) does not make the real gain wrong: COMPLEX_GAIN only where the
+    # real part fails the pole check too
+    placement = diagnose(A, B, K, poles)
+    return flag_complex_gain(placement, (imag >= _IMAG_TOL) & ~(placement.pole_error < POLE_TOL))
 
 
 def _jordan_chains(D: jax.Array, poles: jax.Array, z: list[jax.Array], n: int) -> jax.Array:
