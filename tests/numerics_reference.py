@@ -122,4 +122,10 @@ def random_place_problems(count: int, n: int, seed: int):
                 lam[i, k:k + 2] = z, np.conj(z)
             else:
                 lam[i, k:k + 2] = -mag
-    return A, B, lam, np.repeat(np.arange(n // 2), 2)
+    return A, B, lam, pair_zero_states(n)
+
+
+def pair_zero_states(n: int) -> np.ndarray:
+    """Zero states (0, 0, 1, 1, ..) for `place` with 2 inputs: pole pair (i, i + 1) shares one, so
+    that a conjugate pair gives a real K."""
+    return np.repeat(np.arange(n // 2), 2)

@@ -5,7 +5,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from numerics_reference import mp_charpoly, neighbourhood, random_place_problems, root_scaled_error
+from numerics_reference import (
+    mp_charpoly,
+    neighbourhood,
+    pair_zero_states,
+    random_place_problems,
+    root_scaled_error,
+)
 
 import uavland_jax as ul
 from uavland_jax.models import coupled_model, decoupling_model
@@ -167,7 +173,7 @@ def test_controllable_ten_state_two_input_is_not_called_uncontrollable():
 
 # ---------------------------------------------------------------- more states than the paper's
 
-_TEN_ZERO_STATES = np.repeat(np.arange(5), 2)  # a conjugate pair (i, i + 1) shares its zero state
+_TEN_ZERO_STATES = pair_zero_states(10)
 _place_ten = jax.jit(lambda A, B, lam: place(A, B, lam, _TEN_ZERO_STATES))
 
 

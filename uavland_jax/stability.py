@@ -11,6 +11,7 @@ Polynomials are coefficient arrays in descending powers, `(..., n + 1)`, as `num
 from __future__ import annotations
 
 import functools
+import itertools
 from typing import NamedTuple
 
 import jax
@@ -236,11 +237,15 @@ def markov_lanes(A: Mat, B: Mat, K: Mat, cols: list[list[jax.Array]] | None = No
             for j in range(n)]
 
 
+def _signed_permutations(p: int) -> list[tuple[float, tuple[int, ...]]]:
+    """(sign, permutation) of range(p), for a Leibniz expansion of a p x p determinant."""
+    return [((-1.0) ** sum(perm[i] > perm[j] for i in range(p) for j in range(i + 1, p)), perm)
+            for perm in itertools.permutations(range(p))]
+
+
 def _series_det(E: list[list[list[jax.Array]]], order: int) -> list[jax.Array]:
     """det of a p x p matrix of power series (coefficient lists), truncated to `order` + 1 terms
     (Leibniz expansion: p! products; p <= 3 here)."""
-    import itertools
-
     p = len(E)
 
     def mul(x, y):
@@ -248,12 +253,7 @@ def _series_det(E: list[list[list[jax.Array]]], order: int) -> list[jax.Array]:
                 for k in range(order + 1)]
 
     total = None
-    for perm in itertools.permutations(range(p)):
-        sign = 1.0
-        for i in range(p):
-            for j in range(i + 1, p):
-                if perm[i] > perm[j]:
-                    sign = -sign
+    for sign, perm in _signed_permutations(p):
         term = E[0][perm[0]]
         for r in range(1, p):
             term = mul(term, E[r][perm[r]])
@@ -368,8 +368,6 @@ def _series_mul(x: jax.Array, y: jax.Array) -> jax.Array:
 
 def closed_loop_charpoly_loops(A: jax.Array, B: jax.Array, K: jax.Array) -> jax.Array:
     """`closed_loop_charpoly_lanes` on arrays (batch dims broadcast to one shape), looped."""
-    import itertools
-
     batch = jnp.broadcast_shapes(A.shape[:-2], B.shape[:-2], K.shape[:-2])
     A, B, K = (jnp.broadcast_to(X, (*batch, *X.shape[-2:])) for X in (A, B, K))
     n, p = A.shape[-1], B.shape[-1]
@@ -383,8 +381,7 @@ def closed_loop_charpoly_loops(A: jax.Array, B: jax.Array, K: jax.Array) -> jax.
     eye = jnp.eye(p, dtype=A.dtype)[..., None]
     E = jnp.concatenate([jnp.broadcast_to(eye, (*Hs.shape[:-1], 1)), Hs], axis=-1)  # series in 1/s, n + 1 terms
     d = None
-    for perm in itertools.permutations(range(p)):  # Leibniz (p! products; p <= 3 here)
-        sign = (-1.0) ** sum(perm[i] > perm[j] for i in range(p) for j in range(i + 1, p))
+    for sign, perm in _signed_permutations(p):  # Leibniz, as `_series_det`
         term = E[..., 0, perm[0], :]
         for r in range(1, p):
             term = _series_mul(term, E[..., r, perm[r], :])
