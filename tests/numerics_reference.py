@@ -103,9 +103,9 @@ def wide_spectrum_matrix(rng, n: int, rho: float = 1.0, unstable: float | None =
 
 def random_place_problems(count: int, n: int, seed: int):
     """Random controllable n-state, 2-input pairs (entries of A of standard deviation 30, so
-    ||A||_F ~ 30 n) and conjugate-closed stable poles
-    of moduli 1..30 (a pair or two real poles at each even position; n even), the regime above the
-    paper's sizes where a polynomial from the Hessenberg form loses the slow roots. Returns
+    ||A||_F ~ 30 n) and conjugate-closed stable poles of moduli 1..30 (a pair or two real poles at
+    each even position; n even), the regime above the paper's sizes where a polynomial from the
+    Hessenberg form loses the slow roots. Returns
     (A (count, n, n), B (count, n, 2), poles (count, n) complex, zero_states (n,)): a pole pair
     (i, i + 1) shares its zero state, so that K is real."""
     if n % 2:

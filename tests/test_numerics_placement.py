@@ -177,11 +177,6 @@ _TEN_ZERO_STATES = pair_zero_states(10)
 _place_ten = jax.jit(lambda A, B, lam: place(A, B, lam, _TEN_ZERO_STATES))
 
 
-def _ten_state_pairs(count: int, seed: int):
-    A, B, lam, _ = random_place_problems(count, 10, seed)
-    return A, B, lam
-
-
 def _exact_errors(A, B, K, lam):
     exact = np.stack([mp_charpoly(A[i], B[i], K[i]) for i in range(len(A))])
     req = np.stack([np.poly(p).real for p in lam])
@@ -195,7 +190,7 @@ def test_ten_state_two_input_place_is_judged_right():
     # depends on the rounding of the code generation): with the eigenvalue judgement each verdict
     # is that of the exact polynomial of the float gain, and its error is the exact one where the
     # gain is moderate (the 40th has |K| ~ 5e5 and an exact error above POLE_TOL: a bad gain)
-    A, B, lam = _ten_state_pairs(40, seed=8)
+    A, B, lam, _ = random_place_problems(40, 10, seed=8)
     pl = _place_ten(jnp.asarray(A), jnp.asarray(B), jnp.asarray(lam))
     err = _exact_errors(A, B, np.asarray(pl.K), lam)
     ok = np.asarray(pl.ok)
@@ -209,7 +204,7 @@ def test_ten_state_two_input_place_is_judged_right():
 
 
 def test_ten_state_wrong_gain_and_unstable_poles_are_caught():
-    A, B, lam = _ten_state_pairs(8, seed=81)
+    A, B, lam, _ = random_place_problems(8, 10, seed=81)
     lam[:4, 9] = 0.5  # an unstable real pole requested (its partner at 8 stays real)
     lam[:4, 8] = -3.0
     pl = _place_ten(jnp.asarray(A), jnp.asarray(B), jnp.asarray(lam))
@@ -231,7 +226,7 @@ def test_ten_state_repeated_poles():
     # inputs, genuinely ill-conditioned): every verdict agrees with the exact polynomial of the float gain
     count = 12
     rng = np.random.default_rng(12)
-    A, B, _ = _ten_state_pairs(count, seed=12)
+    A, B, _, _ = random_place_problems(count, 10, seed=12)
     lam = -(10 ** rng.uniform(0, 1.3, (count, 10))) + 0j
     patterns = [lambda p: p.__setitem__(3, p[2]), lambda p: p.__setitem__(slice(2, 5), p[2]),
                 lambda p: p.__setitem__(slice(None, 4), [-3 + 4j, -3 - 4j, -3 + 4j, -3 - 4j]),

@@ -295,9 +295,7 @@ def closed_loop_charpoly_lanes(A: Mat, B: Mat, K: Mat, a: list[jax.Array] | None
 
 def hessenberg_loops(A: jax.Array) -> jax.Array:
     """`hessenberg_lanes` on a (..., n, n) array, one Householder reflector per loop step."""
-    A = jnp.asarray(A)
-    if not jnp.issubdtype(A.dtype, jnp.floating):
-        A = A.astype(jnp.float64)
+    A = _floating(A)
     n = A.shape[-1]
     idx = jnp.arange(n)
 
@@ -404,9 +402,13 @@ def _square(A, fn: str, name: str) -> jax.Array:
     if A.ndim < 2 or A.shape[-1] != A.shape[-2] or A.shape[-1] < 1:
         raise ValueError(f"{fn}: expected {name} of shape (..., n, n) with n >= 1, found shape {A.shape}")
     _real(fn, **{name: A})
-    if not jnp.issubdtype(A.dtype, jnp.floating):
-        A = A.astype(jnp.float64)
-    return A
+    return _floating(A)
+
+
+def _floating(x) -> jax.Array:
+    """x as an array, integer and boolean input cast to float64 (floating input keeps its dtype)."""
+    x = jnp.asarray(x)
+    return x if jnp.issubdtype(x.dtype, jnp.floating) else x.astype(jnp.float64)
 
 
 def _real(fn: str, **arrays) -> None:
@@ -658,8 +660,7 @@ def _coefficients(coeffs, fn: str) -> jax.Array:
         raise ValueError(f"{fn}: expected coefficients of shape (..., n + 1) with n >= 1 (descending powers), "
                          f"found shape {coeffs.shape}")
     _real(fn, coeffs=coeffs)
-    if not jnp.issubdtype(coeffs.dtype, jnp.floating):
-        coeffs = coeffs.astype(jnp.float64)
+    coeffs = _floating(coeffs)
     if not isinstance(coeffs, jax.core.Tracer):
         lead = np.asarray(coeffs[..., 0])
         if np.any(lead == 0):
